@@ -1,0 +1,6 @@
+//! Air-Ball autopilot.
+//!
+//! One vehicle loop, in stage order:
+//! links → commander → setpoints → estimator → controller → allocation → outputs.
+
+pub mod types;

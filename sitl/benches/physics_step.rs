@@ -1,0 +1,3 @@
+//! Physics step benchmark (filled by the physics work).
+#![allow(missing_docs)]
+fn main() {}
