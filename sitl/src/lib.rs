@@ -4,6 +4,15 @@
 //! with first-order thrust lag, drag torque and gyroscopic terms, six shaft servos with lag,
 //! rate limit and ±360° travel, moving motor masses, body drag, ground contact, and seeded
 //! sensors. The [`sim::Simulator`] is the one entry point; the binary `airball-sitl` serves it
-//! over the PX4 simulator MAVLink API.
+//! over the PX4 simulator MAVLink API ([`server`]) and streams ground truth ([`truth`]).
 
+pub mod airframe;
+pub mod environment;
+pub mod geometry;
+pub mod rigid_body;
+pub mod rotor;
+pub mod sensors;
+pub mod servo;
 pub mod sim;
+pub mod server;
+pub mod truth;

@@ -1,0 +1,1 @@
+//! servo (in progress).
