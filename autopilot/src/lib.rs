@@ -10,6 +10,7 @@
 //! - [`control`]: sliding mode control on SE(3);
 //! - [`allocation`]: wrench → rotor thrusts and shaft angles;
 //! - [`commander`]: arming, modes and failsafes;
+//! - [`guidance`]: the setpoints stage (hold, take-off, land, offboard, mission execution);
 //! - [`mission`]: the MAVLink mission protocol and onboard execution;
 //! - [`params`]: the parameter registry, protocol and persistent store;
 //! - [`link`]: MAVLink links to ground stations and APIs;
@@ -19,6 +20,7 @@ pub mod allocation;
 pub mod commander;
 pub mod control;
 pub mod estimator;
+pub mod guidance;
 pub mod link;
 pub mod mission;
 pub mod model;

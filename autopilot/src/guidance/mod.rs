@@ -1,0 +1,273 @@
+//! Setpoints stage: turns the commander's mode, offboard inputs and the onboard mission into
+//! one [`PoseReference`] for the controller.
+//!
+//! - Hold / Position: hold the position captured on entry, level with the current heading
+//!   (a multicopter's expected hold; an inverted vehicle rights itself).
+//! - Takeoff: climb at the take-off speed to the take-off height above the ground, level.
+//! - Land: descend level at the landing speed until the land detector fires.
+//! - Rtl: climb/fly to home at the current height, then land.
+//! - Offboard: PX4 semantics (mavlink_compat §10) lifted to six degrees of freedom (DESIGN §6):
+//!   a position target flies level with its yaw; an attitude target received alongside sets
+//!   the attitude independently; a full Air-Ball pose setpoint sets everything at once.
+//! - Mission: the onboard executor ([`mission_exec`]).
+//!
+//! All step-like targets pass through the [`smoother`], so the controller always receives a
+//! reference with consistent velocity, acceleration and rate feed-forward.
+
+pub mod land_detector;
+pub mod mission_exec;
+pub mod offboard;
+pub mod smoother;
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use crate::commander::FlightMode;
+use crate::types::{Estimate, PoseReference};
+use mission_exec::MissionExecutor;
+use offboard::OffboardInputs;
+use smoother::{Smoother, SmootherConfig};
+
+/// Guidance limits (Copy; built from parameters).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuidanceConfig {
+    /// Reference shaping limits.
+    pub smoother: SmootherConfig,
+    /// Climb speed in take-off [m/s] (PX4 `MPC_TKO_SPEED`, 1.5 m/s; gentler here).
+    pub takeoff_speed_mps: f64,
+    /// Descent speed in Land [m/s] (PX4 `MPC_LAND_SPEED`, 0.7 m/s).
+    pub land_speed_mps: f64,
+    /// Take-off height above the ground [m] (PX4 `MIS_TAKEOFF_ALT`).
+    pub takeoff_alt_m: f64,
+    /// Waypoint acceptance radius [m] (PX4 `NAV_ACC_RAD`).
+    pub acceptance_radius_m: f64,
+    /// Attitude acceptance for pose items [rad].
+    pub acceptance_att_rad: f64,
+}
+
+impl Default for GuidanceConfig {
+    fn default() -> Self {
+        Self {
+            smoother: SmootherConfig::default(),
+            takeoff_speed_mps: 1.0,
+            land_speed_mps: 0.7,
+            takeoff_alt_m: 2.5,
+            acceptance_radius_m: 0.1,
+            acceptance_att_rad: 2f64.to_radians(),
+        }
+    }
+}
+
+/// What guidance reports back to the commander and telemetry each tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GuidanceStatus {
+    /// The take-off altitude is reached.
+    pub takeoff_done: bool,
+    /// The mission finished.
+    pub mission_done: bool,
+    /// A mission item was reached this tick (MISSION_ITEM_REACHED).
+    pub item_reached: Option<u16>,
+    /// The mission item being flown (MISSION_CURRENT).
+    pub current_item: u16,
+}
+
+/// The setpoints stage.
+#[derive(Debug, Clone)]
+pub struct Guidance {
+    smoother: Smoother,
+    last_mode: Option<FlightMode>,
+    hold_p_ned: Vector3<f64>,
+    hold_q_ned_frd: UnitQuaternion<f64>,
+    ground_z_ned: f64,
+    home_p_ned: Vector3<f64>,
+    takeoff_target_z: f64,
+    rtl_phase_landing: bool,
+    mission: MissionExecutor,
+}
+
+impl Guidance {
+    /// Guidance at rest at the origin.
+    pub fn new() -> Self {
+        Self {
+            smoother: Smoother::new(Vector3::zeros(), UnitQuaternion::identity()),
+            last_mode: None,
+            hold_p_ned: Vector3::zeros(),
+            hold_q_ned_frd: UnitQuaternion::identity(),
+            ground_z_ned: 0.0,
+            home_p_ned: Vector3::zeros(),
+            takeoff_target_z: 0.0,
+            rtl_phase_landing: false,
+            mission: MissionExecutor::new(),
+        }
+    }
+
+    /// The mission executor (to load items and set the current one).
+    pub fn mission(&mut self) -> &mut MissionExecutor {
+        &mut self.mission
+    }
+
+    /// The mission executor, read-only.
+    pub fn mission_ref(&self) -> &MissionExecutor {
+        &self.mission
+    }
+
+    /// Record the ground height and home position (on arming).
+    pub fn set_ground(&mut self, est: &Estimate) {
+        self.ground_z_ned = est.p_ned.z;
+        self.home_p_ned = est.p_ned;
+    }
+
+    /// The ground height in NED z [m] recorded at arming.
+    pub fn ground_z_ned(&self) -> f64 {
+        self.ground_z_ned
+    }
+
+    /// Restart the reference at the estimate (disarmed: the reference follows the vehicle).
+    pub fn track_estimate(&mut self, est: &Estimate) {
+        self.smoother.reset(est.p_ned, level_with_heading(&est.q_ned_frd));
+        self.last_mode = None;
+    }
+
+    /// The reference for this tick.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(
+        &mut self,
+        cfg: &GuidanceConfig,
+        now_us: u64,
+        mode: FlightMode,
+        takeoff_alt_above_home_m: Option<f64>,
+        est: &Estimate,
+        offboard: &OffboardInputs,
+        dt_s: f64,
+    ) -> (PoseReference, GuidanceStatus) {
+        let entering = self.last_mode != Some(mode);
+        self.last_mode = Some(mode);
+        let mut status =
+            GuidanceStatus { current_item: self.mission.current(), ..Default::default() };
+        if entering {
+            // Continue from the current reference so a mode change never jumps it.
+            let r = *self.smoother.reference();
+            self.hold_p_ned = r.p_ned;
+            self.hold_q_ned_frd = level_with_heading(&r.q_ned_frd);
+            self.rtl_phase_landing = false;
+            if mode == FlightMode::Takeoff {
+                let alt = takeoff_alt_above_home_m.unwrap_or(cfg.takeoff_alt_m);
+                self.takeoff_target_z = self.ground_z_ned - alt.max(0.5);
+                self.hold_p_ned.z = self.takeoff_target_z;
+            }
+            if mode == FlightMode::Offboard {
+                offboard::enter(&mut self.hold_p_ned, est);
+            }
+        }
+        let sm = &cfg.smoother;
+        match mode {
+            FlightMode::Hold | FlightMode::Position | FlightMode::Termination
+            | FlightMode::Unsupported => {
+                self.smoother.update(sm, &self.hold_p_ned, &self.hold_q_ned_frd, None, dt_s);
+            }
+            FlightMode::Takeoff => {
+                let target = self.hold_p_ned;
+                self.smoother.update(
+                    sm,
+                    &target,
+                    &self.hold_q_ned_frd,
+                    Some(cfg.takeoff_speed_mps),
+                    dt_s,
+                );
+                status.takeoff_done = (est.p_ned.z - self.takeoff_target_z).abs() < 0.15
+                    && self.smoother.arrived(&target, 0.05);
+            }
+            FlightMode::Land => self.descend(cfg, dt_s),
+            FlightMode::Rtl => {
+                let above_home = Vector3::new(self.home_p_ned.x, self.home_p_ned.y, self.hold_p_ned.z);
+                if !self.rtl_phase_landing {
+                    self.smoother.update(sm, &above_home, &self.hold_q_ned_frd, None, dt_s);
+                    self.rtl_phase_landing = self.smoother.arrived(&above_home, 0.1);
+                    self.hold_p_ned.x = above_home.x;
+                    self.hold_p_ned.y = above_home.y;
+                } else {
+                    self.descend(cfg, dt_s);
+                }
+            }
+            FlightMode::Offboard => {
+                let t = offboard::targets(
+                    now_us,
+                    offboard,
+                    &mut self.hold_p_ned,
+                    &mut self.hold_q_ned_frd,
+                    dt_s,
+                );
+                let mut r = *self.smoother.update(sm, &t.p_ned, &t.q_ned_frd, None, dt_s);
+                if let Some((p, v, a)) = t.translation {
+                    r.p_ned = p;
+                    r.v_ned = v;
+                    r.a_ned = a;
+                }
+                if let Some((q, w, w_dot)) = t.rotation {
+                    r.q_ned_frd = q;
+                    r.omega_frd = w;
+                    r.omega_dot_frd = w_dot;
+                }
+                self.smoother.set(r);
+            }
+            FlightMode::Mission => {
+                let (target, st) = self.mission.update(
+                    cfg,
+                    est,
+                    self.smoother.reference(),
+                    self.ground_z_ned,
+                    &self.home_p_ned,
+                    dt_s,
+                );
+                status.item_reached = st.item_reached;
+                status.mission_done = st.done;
+                status.current_item = self.mission.current();
+                match target {
+                    mission_exec::Target::Pose { p_ned, q_ned_frd, speed_mps } => {
+                        self.smoother.update(sm, &p_ned, &q_ned_frd, speed_mps, dt_s);
+                    }
+                    mission_exec::Target::Land => self.descend(cfg, dt_s),
+                }
+            }
+        }
+        (*self.smoother.reference(), status)
+    }
+
+    /// Descend level at the landing speed, the reference stopping a little below the ground so
+    /// the vehicle settles with weight on the ground and the land detector can fire.
+    fn descend(&mut self, cfg: &GuidanceConfig, dt_s: f64) {
+        let floor_z = self.ground_z_ned + 0.3;
+        let mut r = *self.smoother.reference();
+        let q_level = level_with_heading(&r.q_ned_frd);
+        let target = Vector3::new(self.hold_p_ned.x, self.hold_p_ned.y, r.p_ned.z);
+        self.smoother.update(&cfg.smoother, &target, &q_level, None, dt_s);
+        r = *self.smoother.reference();
+        r.v_ned.z = if r.p_ned.z < floor_z { cfg.land_speed_mps } else { 0.0 };
+        r.a_ned.z = 0.0;
+        r.p_ned.z = (r.p_ned.z + r.v_ned.z * dt_s).min(floor_z);
+        self.smoother.set(r);
+    }
+}
+
+impl Default for Guidance {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The level attitude with the heading of `q` (yaw kept, roll and pitch zeroed).
+///
+/// The heading is taken from the body x axis projected on the horizontal plane, which is
+/// defined at every attitude except x pointing straight up or down; there the body −z axis's
+/// projection gives it instead, so no attitude is singular.
+pub fn level_with_heading(q_ned_frd: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    let x = q_ned_frd * Vector3::x();
+    let yaw = if x.x.hypot(x.y) > 0.1 {
+        x.y.atan2(x.x)
+    } else {
+        let up = q_ned_frd * -Vector3::z();
+        (-up.y * x.z.signum()).atan2(-up.x * x.z.signum())
+    };
+    UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
+}
+
+pub use mission_exec::MissionStatus;

@@ -1,0 +1,1 @@
+"""Air-Ball flight-test harness: process control, the dialect, and ground-station helpers."""
