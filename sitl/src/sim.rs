@@ -145,3 +145,141 @@ pub struct TruthState {
 //
 // and `crate::airframe::Airframe::load(path) -> Result<Airframe, AirframeError>` plus
 // `Airframe::default()` (the shipped airframes/airball.toml).
+
+use crate::airframe::Airframe;
+
+/// Error creating a simulator.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The physics rate is not usable.
+    #[error("invalid physics rate {0} Hz (need 10..=100000 and an integer number of µs per step)")]
+    PhysicsRate(f64),
+}
+
+/// The simulated vehicle (placeholder physics: point mass with vertical thrust).
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    airframe: Airframe,
+    dt_us: u64,
+    time_us: u64,
+    cmd: ActuatorCommand,
+    p_ned: Vector3<f64>,
+    v_ned: Vector3<f64>,
+    a_ned: Vector3<f64>,
+    last_mocap_us: u64,
+    last_gps_us: u64,
+}
+
+impl Simulator {
+    /// Create a simulator at rest on the ground.
+    pub fn new(airframe: Airframe, _seed: u64, physics_rate_hz: f64) -> Result<Self, SimError> {
+        if !(10.0..=100_000.0).contains(&physics_rate_hz) {
+            return Err(SimError::PhysicsRate(physics_rate_hz));
+        }
+        let dt_us = (1e6 / physics_rate_hz).round() as u64;
+        Ok(Self {
+            airframe,
+            dt_us,
+            time_us: 0,
+            cmd: ActuatorCommand::default(),
+            p_ned: Vector3::new(0.0, 0.0, -0.45),
+            v_ned: Vector3::zeros(),
+            a_ned: Vector3::zeros(),
+            last_mocap_us: 0,
+            last_gps_us: 0,
+        })
+    }
+
+    /// Reset to rest on the ground at time 0.
+    pub fn reset(&mut self) {
+        self.time_us = 0;
+        self.p_ned = Vector3::new(0.0, 0.0, -0.45);
+        self.v_ned = Vector3::zeros();
+    }
+
+    /// Latch an actuator command until the next call.
+    pub fn set_command(&mut self, cmd: &ActuatorCommand) {
+        self.cmd = *cmd;
+    }
+
+    /// One physics step.
+    pub fn step(&mut self) {
+        let dt = self.dt_us as f64 * 1e-6;
+        let thrust: f64 = self.cmd.throttle[..4].iter().map(|t| t * 34.1).sum();
+        let mut a = Vector3::new(0.0, 0.0, 9.80665 - thrust / self.airframe.mass_kg);
+        if self.p_ned.z >= -0.45 && a.z > 0.0 {
+            a.z = 0.0;
+            self.v_ned.z = self.v_ned.z.min(0.0);
+        }
+        self.a_ned = a;
+        self.v_ned += a * dt;
+        self.p_ned += self.v_ned * dt;
+        self.p_ned.z = self.p_ned.z.min(-0.45);
+        self.time_us += self.dt_us;
+    }
+
+    /// Sim time [µs].
+    pub fn time_us(&self) -> u64 {
+        self.time_us
+    }
+
+    /// Physics step [µs].
+    pub fn physics_dt_us(&self) -> u64 {
+        self.dt_us
+    }
+
+    /// Sensor frame at the current time.
+    pub fn sample_sensors(&mut self) -> SensorFrame {
+        let mocap = (self.time_us >= self.last_mocap_us + 10_000).then(|| {
+            self.last_mocap_us = self.time_us;
+            MocapReading {
+                measured_time_us: self.time_us,
+                p_ned: self.p_ned,
+                q_ned_frd: UnitQuaternion::identity(),
+            }
+        });
+        let gps = (self.time_us >= self.last_gps_us + 100_000).then(|| {
+            self.last_gps_us = self.time_us;
+            GpsReading {
+                lat_deg: 28.0653,
+                lon_deg: -80.6236,
+                alt_m: 10.0 - self.p_ned.z,
+                v_ned: self.v_ned,
+                eph: 0.8,
+                epv: 1.2,
+                satellites: 12,
+            }
+        });
+        SensorFrame {
+            time_us: self.time_us,
+            imu: ImuReading {
+                accel_frd: self.a_ned - Vector3::new(0.0, 0.0, 9.80665),
+                gyro_frd: Vector3::zeros(),
+            },
+            mag_gauss_frd: Some(Vector3::new(0.24, -0.04, 0.40)),
+            baro: Some(BaroReading {
+                abs_pressure_hpa: 1012.0,
+                pressure_alt_m: 10.0 - self.p_ned.z,
+                temperature_c: 15.0,
+            }),
+            gps,
+            mocap,
+            actuators: ActuatorFeedback::default(),
+        }
+    }
+
+    /// Ground truth.
+    pub fn truth(&self) -> TruthState {
+        TruthState {
+            time_us: self.time_us,
+            p_ned: self.p_ned,
+            v_ned: self.v_ned,
+            a_ned: self.a_ned,
+            q_ned_frd: UnitQuaternion::identity(),
+            omega_frd: Vector3::zeros(),
+            lat_lon_alt: (28.0653, -80.6236, 10.0 - self.p_ned.z),
+            actuators: ActuatorFeedback::default(),
+            on_ground: self.p_ned.z >= -0.45,
+        }
+    }
+}
