@@ -1,1 +1,251 @@
-//! environment (in progress).
+//! Environment models: ISA atmosphere, flat-earth geodetic projection, and ground contact.
+//!
+//! - Atmosphere: ICAO/ISA troposphere, p = p0 (1 − L h / T0)^(g0 M / (R L)) with
+//!   L = 0.0065 K/m and exponent 5.25588; T = T0 − L h.
+//! - Geodesy: local flat-earth (tangent plane at home) with WGS-84 meridian and prime-vertical
+//!   radii; errors are millimetres over the few hundred metres a lab flight covers.
+//! - Ground: the caged sphere (centre = body origin) on the plane z = 0 (NED). Normal force is
+//!   a one-sided spring-damper on the penetration (Hunt–Crossley style clamp at 0, so it never
+//!   pulls), tangential force a stick spring-damper at the contact point limited to Coulomb
+//!   friction μN, plus rolling damping ∝ N. Stiffness is set by natural frequencies of the
+//!   vehicle mass so the ODE stays well inside RK4's stability region (ω dt ≤ 1.5).
+
+use nalgebra::{Matrix3, Vector2, Vector3};
+
+use crate::airframe::{Airframe, EnvironmentConfig};
+
+/// ISA temperature lapse rate [K/m].
+const LAPSE_K_PER_M: f64 = 0.0065;
+/// ISA pressure exponent g0·M/(R·L) [-].
+const ISA_EXPONENT: f64 = 5.25588;
+/// WGS-84 semi-major axis [m].
+const WGS84_A_M: f64 = 6_378_137.0;
+/// WGS-84 first eccentricity squared [-].
+const WGS84_E2: f64 = 6.694_379_990_14e-3;
+
+/// Atmosphere and geodetic projection about home.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Atmosphere {
+    p0_pa: f64,
+    t0_k: f64,
+}
+
+impl Atmosphere {
+    /// From the environment section.
+    pub fn new(env: &EnvironmentConfig) -> Self {
+        Self { p0_pa: env.sea_level_pressure_pa, t0_k: env.sea_level_temperature_c + 273.15 }
+    }
+
+    /// Static pressure [Pa] at altitude `alt_m` [m AMSL].
+    pub fn pressure_pa(&self, alt_m: f64) -> f64 {
+        let ratio = (1.0 - LAPSE_K_PER_M * alt_m / self.t0_k).max(1e-6);
+        self.p0_pa * ratio.powf(ISA_EXPONENT)
+    }
+
+    /// Pressure altitude [m AMSL] of a static pressure [Pa] (inverse of [`Self::pressure_pa`]).
+    pub fn pressure_altitude_m(&self, pressure_pa: f64) -> f64 {
+        let ratio = (pressure_pa.max(1e-3) / self.p0_pa).powf(1.0 / ISA_EXPONENT);
+        self.t0_k / LAPSE_K_PER_M * (1.0 - ratio)
+    }
+
+    /// Temperature [°C] at altitude `alt_m` [m AMSL].
+    pub fn temperature_c(&self, alt_m: f64) -> f64 {
+        self.t0_k - LAPSE_K_PER_M * alt_m - 273.15
+    }
+}
+
+/// Flat-earth projection of NED offsets from home to latitude, longitude and altitude.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GeoProjection {
+    lat0_deg: f64,
+    lon0_deg: f64,
+    alt0_m: f64,
+    deg_per_m_north: f64,
+    deg_per_m_east: f64,
+}
+
+impl GeoProjection {
+    /// Tangent plane at the configured home.
+    pub fn new(env: &EnvironmentConfig) -> Self {
+        let lat = env.home_lat_deg.to_radians();
+        let s2 = lat.sin() * lat.sin();
+        let w = (1.0 - WGS84_E2 * s2).sqrt();
+        let r_prime_vertical = WGS84_A_M / w;
+        let r_meridian = WGS84_A_M * (1.0 - WGS84_E2) / (w * w * w);
+        Self {
+            lat0_deg: env.home_lat_deg,
+            lon0_deg: env.home_lon_deg,
+            alt0_m: env.home_alt_m,
+            deg_per_m_north: (1.0 / r_meridian).to_degrees(),
+            deg_per_m_east: (1.0 / (r_prime_vertical * lat.cos())).to_degrees(),
+        }
+    }
+
+    /// (latitude [deg], longitude [deg], altitude [m AMSL]) of the NED point `p_ned` [m].
+    pub fn to_geodetic(&self, p_ned: &Vector3<f64>) -> (f64, f64, f64) {
+        (
+            self.lat0_deg + p_ned.x * self.deg_per_m_north,
+            self.lon0_deg + p_ned.y * self.deg_per_m_east,
+            self.alt0_m - p_ned.z,
+        )
+    }
+
+    /// Altitude [m AMSL] of a NED down coordinate [m].
+    pub fn altitude_m(&self, down_m: f64) -> f64 {
+        self.alt0_m - down_m
+    }
+}
+
+/// Ground-contact forces on the body at one state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactForces {
+    /// Total contact force [N], NED (applied at the contact point).
+    pub force_ned: Vector3<f64>,
+    /// Contact torque about the body origin [N·m], NED.
+    pub torque_ned: Vector3<f64>,
+    /// Time derivative of the tangential stick-spring elongation [m/s], north/east.
+    pub slip_rate_ne: Vector2<f64>,
+    /// Normal force [N] (0 when airborne).
+    pub normal_n: f64,
+}
+
+impl ContactForces {
+    /// No contact.
+    pub const NONE: Self = Self {
+        force_ned: Vector3::new(0.0, 0.0, 0.0),
+        torque_ned: Vector3::new(0.0, 0.0, 0.0),
+        slip_rate_ne: Vector2::new(0.0, 0.0),
+        normal_n: 0.0,
+    };
+}
+
+/// Caged sphere on the ground plane z = 0 (NED).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundContact {
+    /// Whether the ground exists.
+    pub enabled: bool,
+    /// Cage radius [m].
+    pub radius_m: f64,
+    k_n: f64,
+    c_n: f64,
+    k_t: f64,
+    c_t: f64,
+    mu: f64,
+    /// Rolling damping per newton of normal force [N·m·s/rad/N].
+    roll_per_n: f64,
+    /// Largest natural frequency of the contact model [rad/s] (for the step-size check).
+    pub max_omega_rad_s: f64,
+}
+
+impl GroundContact {
+    /// Contact model of an airframe; `inertia_kg_m2` is the body inertia tensor.
+    pub fn new(a: &Airframe, inertia_kg_m2: &Matrix3<f64>) -> Self {
+        let g = &a.ground;
+        let m = a.body.mass_kg;
+        let r = a.body.cage_radius_m;
+        let w_n = std::f64::consts::TAU * g.normal_frequency_hz;
+        let w_t = std::f64::consts::TAU * g.tangential_frequency_hz;
+        // The contact point moves under a tangential force both by translating and by rolling
+        // the sphere about its centre: effective mass 1/(1/m + r²/J), with the smallest
+        // principal inertia as the stiffest case.
+        let j_min = inertia_kg_m2.symmetric_eigenvalues().min().max(1e-9);
+        let m_eff = 1.0 / (1.0 / m + r * r / j_min);
+        let weight = m * a.environment.gravity_m_s2;
+        Self {
+            enabled: g.enabled,
+            radius_m: r,
+            k_n: m * w_n * w_n,
+            c_n: 2.0 * g.normal_damping_ratio * m * w_n,
+            k_t: m_eff * w_t * w_t,
+            c_t: 2.0 * g.tangential_damping_ratio * m_eff * w_t,
+            mu: g.friction_coefficient,
+            roll_per_n: if weight > 0.0 { g.rolling_damping_nm_s / weight } else { 0.0 },
+            max_omega_rad_s: w_n.max(w_t),
+        }
+    }
+
+    /// Body-origin height z [m, NED] at which the sphere rests under `weight_n` (static
+    /// compression of the contact spring).
+    pub fn rest_z_m(&self, weight_n: f64) -> f64 {
+        -self.radius_m + weight_n / self.k_n
+    }
+
+    /// Whether the sphere at `p_ned` touches the ground.
+    #[inline]
+    pub fn touching(&self, p_ned: &Vector3<f64>) -> bool {
+        self.enabled && p_ned.z + self.radius_m > 0.0
+    }
+
+    /// Contact forces at position `p_ned`, velocity `v_ned`, world angular rate `omega_ned`,
+    /// with tangential spring elongation `slip_ne`.
+    #[inline]
+    pub fn forces(
+        &self,
+        p_ned: &Vector3<f64>,
+        v_ned: &Vector3<f64>,
+        omega_ned: &Vector3<f64>,
+        slip_ne: &Vector2<f64>,
+    ) -> ContactForces {
+        let pen = p_ned.z + self.radius_m;
+        if !self.enabled || pen <= 0.0 {
+            return ContactForces::NONE;
+        }
+        let normal = (self.k_n * pen + self.c_n * v_ned.z).max(0.0);
+        // Velocity of the cage material at the contact point r_c = (0, 0, r): v + ω × r_c.
+        let r = self.radius_m;
+        let vt = Vector2::new(v_ned.x + omega_ned.y * r, v_ned.y - omega_ned.x * r);
+        let mut ft = -self.k_t * slip_ne - self.c_t * vt;
+        let limit = self.mu * normal;
+        let ft_norm = ft.norm();
+        if ft_norm > limit {
+            ft *= limit / ft_norm;
+        }
+        let force_ned = Vector3::new(ft.x, ft.y, -normal);
+        // r_c × F = (0, 0, r) × (fx, fy, −N) = (−r fy, r fx, 0), plus rolling resistance.
+        let torque_ned =
+            Vector3::new(-r * ft.y, r * ft.x, 0.0) - omega_ned * (self.roll_per_n * normal);
+        ContactForces { force_ned, torque_ned, slip_rate_ne: vt, normal_n: normal }
+    }
+
+    /// After a step: keep the stick spring within the friction cone (the excess is slip), and
+    /// release it when the sphere has left the ground.
+    #[inline]
+    pub fn project_slip(&self, slip_ne: &mut Vector2<f64>, p_ned: &Vector3<f64>, normal_n: f64) {
+        if !self.touching(p_ned) || normal_n <= 0.0 {
+            *slip_ne = Vector2::zeros();
+            return;
+        }
+        let limit = self.mu * normal_n / self.k_t;
+        let n = slip_ne.norm();
+        if n > limit {
+            *slip_ne *= limit / n;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn isa_round_trip_and_sea_level() {
+        let atm = Atmosphere::new(&EnvironmentConfig::default());
+        assert!((atm.pressure_pa(0.0) - 101_325.0).abs() < 1e-9);
+        // ISA table: 1000 m → 89 874.6 Pa, 8.5 °C.
+        assert!((atm.pressure_pa(1000.0) - 89_874.6).abs() < 2.0);
+        assert!((atm.temperature_c(1000.0) - 8.5).abs() < 1e-9);
+        for h in [-50.0, 10.0, 123.4, 2000.0] {
+            assert!((atm.pressure_altitude_m(atm.pressure_pa(h)) - h).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn flat_earth_scale_near_home() {
+        let geo = GeoProjection::new(&EnvironmentConfig::default());
+        let (lat, lon, alt) = geo.to_geodetic(&Vector3::new(1000.0, 1000.0, -5.0));
+        // At 28° N a degree of latitude is ≈ 110.8 km and of longitude ≈ 98.3 km.
+        assert!(((lat - 28.0653) * 110_800.0 - 1000.0).abs() < 3.0);
+        assert!(((lon + 80.6236) * 98_300.0 - 1000.0).abs() < 3.0);
+        assert!((alt - 15.0).abs() < 1e-12);
+    }
+}

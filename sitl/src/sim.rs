@@ -146,76 +146,179 @@ pub struct TruthState {
 // and `crate::airframe::Airframe::load(path) -> Result<Airframe, AirframeError>` plus
 // `Airframe::default()` (the shipped airframes/airball.toml).
 
+mod plant;
+
 use crate::airframe::Airframe;
+use crate::environment::GeoProjection;
+use crate::geometry::ROTORS;
+use crate::rotor::ThrustCurve;
+use crate::sensors::Sensors;
+
+pub use crate::rigid_body::VehicleState;
+
+/// Lowest accepted physics rate [Hz].
+pub const MIN_PHYSICS_RATE_HZ: f64 = 50.0;
+/// Highest accepted physics rate [Hz].
+pub const MAX_PHYSICS_RATE_HZ: f64 = 100_000.0;
+/// Largest ω·dt of the ground-contact springs that keeps RK4 well damped.
+const MAX_CONTACT_OMEGA_DT: f64 = 1.5;
 
 /// Error creating a simulator.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
-    /// The physics rate is not usable.
-    #[error("invalid physics rate {0} Hz (need 10..=100000 and an integer number of µs per step)")]
+    /// The physics rate is outside [`MIN_PHYSICS_RATE_HZ`]..=[`MAX_PHYSICS_RATE_HZ`].
+    #[error("invalid physics rate {0} Hz (need 50..=100000 Hz)")]
     PhysicsRate(f64),
+    /// The airframe (possibly edited in code after loading) fails validation.
+    #[error("invalid airframe: field `{field}` {message}")]
+    Airframe {
+        /// Dotted field name.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The ground-contact springs are too stiff for the step.
+    #[error(
+        "ground contact too stiff for {rate_hz} Hz physics (ω·dt = {omega_dt:.2} > 1.5): raise the \
+         physics rate to at least {min_rate_hz:.0} Hz or lower ground.*_frequency_hz"
+    )]
+    ContactTooStiff {
+        /// Requested physics rate [Hz].
+        rate_hz: f64,
+        /// Contact ω·dt at that rate.
+        omega_dt: f64,
+        /// Lowest rate that would be accepted [Hz].
+        min_rate_hz: f64,
+    },
 }
 
-/// The simulated vehicle (placeholder physics: point mass with vertical thrust).
+/// The simulated vehicle: plant, actuators and sensors behind one stepping API.
+///
+/// Time starts at 0 with the vehicle at rest on the ground (level, rotors stopped, shafts at
+/// 0), `p_ned.z = −cage_radius + m g / k_ground` (≈ −0.4499 m: 0.1 mm static compression).
+/// `step()` advances the physics by exactly `physics_dt_us()` with the latched command;
+/// `sample_sensors()` is called at the exchange rate (any rate ≤ the physics rate). Everything
+/// random comes from `seed`; the same seed and call sequence give bit-identical results.
 #[derive(Debug, Clone)]
 pub struct Simulator {
     airframe: Airframe,
+    seed: u64,
     dt_us: u64,
     time_us: u64,
     cmd: ActuatorCommand,
-    p_ned: Vector3<f64>,
-    v_ned: Vector3<f64>,
-    a_ned: Vector3<f64>,
-    last_mocap_us: u64,
-    last_gps_us: u64,
+    cmd_rpm: [f64; ROTORS],
+    plant: plant::Plant,
+    sensors: Sensors,
+    geo: GeoProjection,
 }
 
 impl Simulator {
-    /// Create a simulator at rest on the ground.
-    pub fn new(airframe: Airframe, _seed: u64, physics_rate_hz: f64) -> Result<Self, SimError> {
-        if !(10.0..=100_000.0).contains(&physics_rate_hz) {
+    /// Create a simulator at rest on the ground. `physics_rate_hz` is rounded to a whole
+    /// number of microseconds per step (the physics uses exactly that step).
+    pub fn new(airframe: Airframe, seed: u64, physics_rate_hz: f64) -> Result<Self, SimError> {
+        if !(MIN_PHYSICS_RATE_HZ..=MAX_PHYSICS_RATE_HZ).contains(&physics_rate_hz) {
             return Err(SimError::PhysicsRate(physics_rate_hz));
         }
-        let dt_us = (1e6 / physics_rate_hz).round() as u64;
+        airframe.validate().map_err(|(field, message)| SimError::Airframe { field, message })?;
+        let dt_us = ((1e6 / physics_rate_hz).round() as u64).max(1);
+        let dt_s = dt_us as f64 * 1e-6;
+        let plant = plant::Plant::new(&airframe, dt_s).ok_or_else(|| SimError::Airframe {
+            field: "body.inertia_diag_kg_m2".into(),
+            message: "gives a singular inertia tensor".into(),
+        })?;
+        let ground = &plant.body.ground;
+        if ground.enabled && ground.max_omega_rad_s * dt_s > MAX_CONTACT_OMEGA_DT {
+            return Err(SimError::ContactTooStiff {
+                rate_hz: physics_rate_hz,
+                omega_dt: ground.max_omega_rad_s * dt_s,
+                min_rate_hz: ground.max_omega_rad_s / MAX_CONTACT_OMEGA_DT,
+            });
+        }
         Ok(Self {
-            airframe,
+            sensors: Sensors::new(&airframe, seed, dt_s),
+            geo: GeoProjection::new(&airframe.environment),
+            seed,
             dt_us,
             time_us: 0,
             cmd: ActuatorCommand::default(),
-            p_ned: Vector3::new(0.0, 0.0, -0.45),
-            v_ned: Vector3::zeros(),
-            a_ned: Vector3::zeros(),
-            last_mocap_us: 0,
-            last_gps_us: 0,
+            cmd_rpm: [0.0; ROTORS],
+            plant,
+            airframe,
         })
     }
 
-    /// Reset to rest on the ground at time 0.
+    /// Back to the state of [`Simulator::new`] with the same airframe, seed and rate: time 0,
+    /// at rest on the ground, zero command, fresh sensor noise streams.
     pub fn reset(&mut self) {
         self.time_us = 0;
-        self.p_ned = Vector3::new(0.0, 0.0, -0.45);
-        self.v_ned = Vector3::zeros();
+        self.cmd = ActuatorCommand::default();
+        self.cmd_rpm = [0.0; ROTORS];
+        self.plant.reset();
+        self.sensors = Sensors::new(&self.airframe, self.seed, self.plant.dt_s);
     }
 
-    /// Latch an actuator command until the next call.
-    pub fn set_command(&mut self, cmd: &ActuatorCommand) {
-        self.cmd = *cmd;
+    /// Place the vehicle (position, velocity, attitude, body rate), e.g. in the air for a
+    /// test; time, actuators and sensors are unchanged. The ground friction spring is released.
+    pub fn set_state(&mut self, state: &VehicleState) {
+        self.plant.set_kinematics(state);
     }
 
-    /// One physics step.
-    pub fn step(&mut self) {
-        let dt = self.dt_us as f64 * 1e-6;
-        let thrust: f64 = self.cmd.throttle[..4].iter().map(|t| t * 34.1).sum();
-        let mut a = Vector3::new(0.0, 0.0, 9.80665 - thrust / self.airframe.mass_kg);
-        if self.p_ned.z >= -0.45 && a.z > 0.0 {
-            a.z = 0.0;
-            self.v_ned.z = self.v_ned.z.min(0.0);
+    /// Builder form of [`Simulator::set_state`].
+    pub fn with_initial_state(mut self, state: &VehicleState) -> Self {
+        self.set_state(state);
+        self
+    }
+
+    /// Set rotor speeds [RPM] and shaft angles [rad] instantly (e.g. start a test in hover
+    /// without the spin-up transient). Values are clamped to the actuator limits.
+    pub fn set_actuator_state(&mut self, rpm: &[f64; 6], shaft_rad: &[f64; 6]) {
+        self.plant.set_actuators(rpm, shaft_rad);
+    }
+
+    /// Fail (or restore) rotor `index` (0..5): a failed rotor ignores its command and spins down.
+    pub fn set_rotor_failed(&mut self, index: usize, failed: bool) {
+        if let Some(f) = self.plant.rotor_failed.get_mut(index) {
+            *f = failed;
         }
-        self.a_ned = a;
-        self.v_ned += a * dt;
-        self.p_ned += self.v_ned * dt;
-        self.p_ned.z = self.p_ned.z.min(-0.45);
+    }
+
+    /// Latch an actuator command until the next call. Non-finite values become 0; throttles
+    /// are clamped to [0, 1], shaft angles to the travel limit.
+    pub fn set_command(&mut self, cmd: &ActuatorCommand) {
+        let travel = self.plant.servo_dyn.travel_rad();
+        let max_rpm = self.plant.curve.max_rpm();
+        for i in 0..ROTORS {
+            let t = cmd.throttle[i];
+            let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+            let s = cmd.shaft_rad[i];
+            let s = if s.is_finite() { s.clamp(-travel, travel) } else { 0.0 };
+            self.cmd.throttle[i] = t;
+            self.cmd.shaft_rad[i] = s;
+            self.cmd_rpm[i] = t * max_rpm;
+        }
+    }
+
+    /// The latched (sanitised) command.
+    pub fn command(&self) -> &ActuatorCommand {
+        &self.cmd
+    }
+
+    /// One physics step of [`Simulator::physics_dt_us`]: actuators, rigid body (RK4), IMU
+    /// accumulation and mocap measurement. Allocation-free.
+    #[inline]
+    pub fn step(&mut self) {
+        self.plant.step(&self.cmd_rpm, &self.cmd.shaft_rad);
         self.time_us += self.dt_us;
+        let out = &self.plant.last;
+        self.sensors.accumulate(&out.specific_force_frd, &out.omega_frd);
+        self.sensors.measure_mocap(self.time_us, &self.plant.state.kin);
+    }
+
+    /// Run `n` physics steps.
+    pub fn step_n(&mut self, n: u32) {
+        for _ in 0..n {
+            self.step();
+        }
     }
 
     /// Sim time [µs].
@@ -228,58 +331,95 @@ impl Simulator {
         self.dt_us
     }
 
-    /// Sensor frame at the current time.
-    pub fn sample_sensors(&mut self) -> SensorFrame {
-        let mocap = (self.time_us >= self.last_mocap_us + 10_000).then(|| {
-            self.last_mocap_us = self.time_us;
-            MocapReading {
-                measured_time_us: self.time_us,
-                p_ned: self.p_ned,
-                q_ned_frd: UnitQuaternion::identity(),
-            }
-        });
-        let gps = (self.time_us >= self.last_gps_us + 100_000).then(|| {
-            self.last_gps_us = self.time_us;
-            GpsReading {
-                lat_deg: 28.0653,
-                lon_deg: -80.6236,
-                alt_m: 10.0 - self.p_ned.z,
-                v_ned: self.v_ned,
-                eph: 0.8,
-                epv: 1.2,
-                satellites: 12,
-            }
-        });
-        SensorFrame {
-            time_us: self.time_us,
-            imu: ImuReading {
-                accel_frd: self.a_ned - Vector3::new(0.0, 0.0, 9.80665),
-                gyro_frd: Vector3::zeros(),
-            },
-            mag_gauss_frd: Some(Vector3::new(0.24, -0.04, 0.40)),
-            baro: Some(BaroReading {
-                abs_pressure_hpa: 1012.0,
-                pressure_alt_m: 10.0 - self.p_ned.z,
-                temperature_c: 15.0,
-            }),
-            gps,
-            mocap,
-            actuators: ActuatorFeedback::default(),
+    /// Effective physics rate [Hz] (1e6 / physics_dt_us).
+    pub fn physics_rate_hz(&self) -> f64 {
+        1e6 / self.dt_us as f64
+    }
+
+    /// Seed of every random stream.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The airframe in use.
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+
+    /// The thrust curve in use (e.g. to convert a thrust to a throttle command).
+    pub fn thrust_curve(&self) -> &ThrustCurve {
+        &self.plant.curve
+    }
+
+    /// Current composite CoG offset from the body origin [m], FRD (moves with the shafts).
+    pub fn cog_offset_frd_m(&self) -> Vector3<f64> {
+        self.plant.cog_frd_m
+    }
+
+    /// Body-origin z [m, NED] at rest on the ground (−cage radius + static compression).
+    pub fn rest_z_m(&self) -> f64 {
+        self.plant.body.ground.rest_z_m(self.plant.weight_n())
+    }
+
+    /// True IMU biases (gyro [rad/s], accel [m/s²]), FRD.
+    pub fn imu_biases(&self) -> (Vector3<f64>, Vector3<f64>) {
+        self.sensors.biases()
+    }
+
+    fn feedback(&self) -> ActuatorFeedback {
+        ActuatorFeedback {
+            thrust_n: self.plant.rotors.thrust_n,
+            rpm: self.plant.rotors.rpm,
+            shaft_rad: self.plant.servos.angle_rad,
         }
     }
 
-    /// Ground truth.
+    /// Sensor frame at the current time: IMU averaged over the steps since the last sample;
+    /// magnetometer, barometer, GNSS and mocap as `Some` only when due. Actuator feedback is the
+    /// true rotor and servo state.
+    pub fn sample_sensors(&mut self) -> SensorFrame {
+        let vibration = self.plant.vibration_level();
+        let kin = self.plant.state.kin;
+        let s = self.sensors.sample(self.time_us, &kin, vibration);
+        SensorFrame {
+            time_us: self.time_us,
+            imu: s.imu,
+            mag_gauss_frd: s.mag_gauss_frd,
+            baro: s.baro,
+            gps: s.gps,
+            mocap: self.sensors.mocap.deliver(self.time_us),
+            actuators: self.feedback(),
+        }
+    }
+
+    /// Ground truth at the current time (`a_ned` is the mean over the last step).
     pub fn truth(&self) -> TruthState {
+        let kin = &self.plant.state.kin;
         TruthState {
             time_us: self.time_us,
-            p_ned: self.p_ned,
-            v_ned: self.v_ned,
-            a_ned: self.a_ned,
-            q_ned_frd: UnitQuaternion::identity(),
-            omega_frd: Vector3::zeros(),
-            lat_lon_alt: (28.0653, -80.6236, 10.0 - self.p_ned.z),
-            actuators: ActuatorFeedback::default(),
-            on_ground: self.p_ned.z >= -0.45,
+            p_ned: kin.p_ned,
+            v_ned: kin.v_ned,
+            a_ned: self.plant.last.a_ned,
+            q_ned_frd: kin.q_ned_frd,
+            omega_frd: kin.omega_frd,
+            lat_lon_alt: self.geo.to_geodetic(&kin.p_ned),
+            actuators: self.feedback(),
+            on_ground: self.plant.on_ground,
         }
+    }
+
+    /// Kinematic state (the part of the truth [`Simulator::set_state`] sets).
+    pub fn state(&self) -> VehicleState {
+        self.plant.state.kin
+    }
+
+    /// True mean specific force over the last step at the IMU [m/s²], FRD (noise-free).
+    pub fn specific_force_frd(&self) -> Vector3<f64> {
+        self.plant.last.specific_force_frd
+    }
+
+    /// Normal ground force at the end of the last step [N] (0 when airborne).
+    pub fn ground_normal_force_n(&self) -> f64 {
+        self.plant.last.normal_n
     }
 }
