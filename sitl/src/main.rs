@@ -1,2 +1,245 @@
-//! placeholder
-fn main() {}
+//! `airball-sitl`: the Air-Ball physics process, serving the PX4 simulator MAVLink API in
+//! lockstep on TCP 4560+instance and streaming ground truth on UDP 19410+instance.
+//!
+//! Exit codes: 0 after SIGINT/SIGTERM (a second signal exits at once), 2 for bad arguments,
+//! 1 for runtime errors (airframe file, sockets).
+
+use std::net::{IpAddr, SocketAddr};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context as _;
+use clap::Parser;
+use sitl::airframe::Airframe;
+use sitl::server::lockstep::Speed;
+use sitl::server::{SIM_BASE_PORT, Server, ServerConfig};
+use sitl::sim::Simulator;
+use sitl::truth::{TRUTH_BASE_PORT, TruthConfig};
+
+/// Command line as typed.
+#[derive(Debug, Parser)]
+#[command(
+    name = "airball-sitl",
+    version,
+    allow_negative_numbers = true,
+    about = "Air-Ball physics simulator: PX4 simulator MAVLink API (lockstep) on TCP 4560+instance"
+)]
+struct Args {
+    /// Instance i: listen on TCP 4560+i, send ground truth to UDP 19410+i (0..=99).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u16).range(0..=99))]
+    instance: u16,
+    /// Airframe TOML file [default: the shipped airframes/airball.toml].
+    #[arg(long, value_name = "FILE")]
+    airframe: Option<PathBuf>,
+    /// Seed of the sensor noise (same seed, same flight).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Physics rate [Hz]: an integer multiple of --lockstep-rate, a whole number of µs per step.
+    #[arg(long, value_name = "HZ", default_value_t = 1000.0)]
+    rate: f64,
+    /// Exchange (control) rate [Hz]: one HIL_SENSOR per HIL_ACTUATOR_CONTROLS.
+    #[arg(long, value_name = "HZ", default_value_t = 250.0)]
+    lockstep_rate: f64,
+    /// Sim time pace: X × wall time (X > 0), or `max` for unpaced.
+    #[arg(long, value_name = "X|max", default_value = "1", value_parser = parse_speed)]
+    speed_factor: Speed,
+    /// Address to listen on (the port is 4560+instance).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1")]
+    bind: IpAddr,
+    /// Ground-truth destination, or `off` [default: 127.0.0.1:19410+instance].
+    #[arg(long, value_name = "HOST:PORT|off")]
+    truth_addr: Option<String>,
+    /// Ground-truth rate [Hz of sim time].
+    #[arg(long, value_name = "HZ", default_value_t = 50.0)]
+    truth_rate: f64,
+    /// Spin this long [µs] waiting for the autopilot before blocking (0: always block).
+    #[arg(long, value_name = "US", default_value_t = 200)]
+    spin_us: u64,
+    /// No log lines on stderr (the startup line and summary still go to stdout).
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// Validated configuration.
+#[derive(Debug, Clone)]
+struct Config {
+    instance: u16,
+    airframe: Option<PathBuf>,
+    seed: u64,
+    physics_rate_hz: f64,
+    server: ServerConfig,
+}
+
+fn parse_speed(s: &str) -> Result<Speed, String> {
+    if s.eq_ignore_ascii_case("max") {
+        return Ok(Speed::Max);
+    }
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(Speed::Factor(x)),
+        _ => Err(format!(
+            "`{s}` is neither a positive finite number nor `max`"
+        )),
+    }
+}
+
+/// Usage error: reported like clap's, exit code 2.
+#[derive(Debug)]
+struct UsageError(String);
+
+impl Args {
+    fn validate(self) -> Result<Config, UsageError> {
+        let positive = |name: &str, x: f64| {
+            if x.is_finite() && x > 0.0 {
+                Ok(x)
+            } else {
+                Err(UsageError(format!(
+                    "--{name} {x}: must be a positive number"
+                )))
+            }
+        };
+        let rate = positive("rate", self.rate)?;
+        let lockstep = positive("lockstep-rate", self.lockstep_rate)?;
+        let truth_rate = positive("truth-rate", self.truth_rate)?;
+        let dt_us = 1e6 / rate;
+        if (dt_us - dt_us.round()).abs() > 1e-9 * dt_us.max(1.0) || dt_us.round() < 1.0 {
+            return Err(UsageError(format!(
+                "--rate {rate}: the physics step must be a whole number of µs (e.g. 1000, 2000, 4000 Hz)"
+            )));
+        }
+        let ratio = rate / lockstep;
+        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-9 * ratio {
+            return Err(UsageError(format!(
+                "--rate {rate} must be an integer multiple of --lockstep-rate {lockstep}"
+            )));
+        }
+        let mut server = ServerConfig::for_instance(self.instance);
+        server.bind = SocketAddr::new(self.bind, SIM_BASE_PORT + self.instance);
+        server.lockstep_rate_hz = lockstep;
+        server.speed = self.speed_factor;
+        server.spin_us = self.spin_us;
+        server.quiet = self.quiet;
+        server.truth = match self.truth_addr.as_deref() {
+            Some("off") => None,
+            Some(a) => Some(TruthConfig {
+                addr: a.parse().map_err(|_| {
+                    UsageError(format!("--truth-addr `{a}`: expected IP:PORT or `off`"))
+                })?,
+                rate_hz: truth_rate,
+            }),
+            None => Some(TruthConfig {
+                addr: ([127, 0, 0, 1], TRUTH_BASE_PORT + self.instance).into(),
+                rate_hz: truth_rate,
+            }),
+        };
+        Ok(Config {
+            instance: self.instance,
+            airframe: self.airframe,
+            seed: self.seed,
+            physics_rate_hz: rate,
+            server,
+        })
+    }
+}
+
+/// Set `flag` on SIGINT or SIGTERM; a second signal exits at once. Returns once the handlers
+/// are installed, so a signal sent after the startup line is never lost.
+fn install_signal_handlers(flag: Arc<AtomicBool>) -> anyhow::Result<()> {
+    let (tx, rx) = std::sync::mpsc::channel::<std::io::Result<()>>();
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            let rt = match tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+            {
+                Ok(rt) => rt,
+                Err(e) => {
+                    let _ = tx.send(Err(e));
+                    return;
+                }
+            };
+            rt.block_on(async move {
+                use tokio::signal::unix::{SignalKind, signal};
+                let (mut int, mut term) = match (
+                    signal(SignalKind::interrupt()),
+                    signal(SignalKind::terminate()),
+                ) {
+                    (Ok(i), Ok(t)) => (i, t),
+                    (Err(e), _) | (_, Err(e)) => {
+                        let _ = tx.send(Err(e));
+                        return;
+                    }
+                };
+                let _ = tx.send(Ok(()));
+                tokio::select! { _ = int.recv() => {}, _ = term.recv() => {} }
+                flag.store(true, Ordering::SeqCst);
+                tokio::select! { _ = int.recv() => {}, _ = term.recv() => {} }
+                std::process::exit(130);
+            });
+        })?;
+    rx.recv()
+        .context("signal thread ended early")?
+        .context("installing signal handlers")?;
+    Ok(())
+}
+
+fn run() -> anyhow::Result<ExitCode> {
+    let args = match Args::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            let _ = e.print();
+            return Ok(if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            });
+        }
+    };
+    let cfg = match args.validate() {
+        Ok(c) => c,
+        Err(UsageError(msg)) => {
+            eprintln!("error: {msg}\n\nFor more information, try '--help'.");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    let airframe = match &cfg.airframe {
+        Some(path) => Airframe::load(path)?,
+        None => Airframe::default(),
+    };
+    let sim = Simulator::new(airframe, cfg.seed, cfg.physics_rate_hz)?;
+    let mut server = Server::bind(cfg.server, sim)?;
+    let shutdown = Arc::new(AtomicBool::new(false));
+    install_signal_handlers(shutdown.clone())?;
+    let truth = cfg
+        .server
+        .truth
+        .map_or("off".to_string(), |t| format!("udp://{}", t.addr));
+    println!(
+        "airball-sitl: instance {} listening on tcp://{}, truth {truth} \
+         (physics {} Hz, lockstep {} Hz, speed factor {}, seed {})",
+        cfg.instance,
+        server.local_addr()?,
+        cfg.physics_rate_hz,
+        cfg.server.lockstep_rate_hz,
+        cfg.server.speed,
+        cfg.seed,
+    );
+    use std::io::Write as _;
+    std::io::stdout().flush()?;
+    let summary = server.run(&shutdown);
+    println!("airball-sitl: summary: {summary}");
+    std::io::stdout().flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("airball-sitl: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,365 @@
+//! One autopilot connection: reading, dispatch, the freewheel/lockstep loop and frame output.
+
+use std::fmt;
+use std::io::{self, Write};
+use std::net::TcpStream;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use mavlink_ext::airball::{HilActuatorControlsFlags, MavCmd, MavMessage, MavModeFlag, MavResult};
+
+use super::codec::Frame;
+use super::lockstep::{Every, LockstepState, Reply};
+use super::messages;
+use super::{HIL_STATE_QUATERNION_ID, MAX_PENDING_OUT, Server};
+use crate::sim::{ActuatorCommand, SensorFrame};
+
+/// Why a connection ended.
+#[derive(Debug)]
+pub(super) enum End {
+    /// The autopilot closed the connection.
+    Closed,
+    /// A socket error (reset, broken pipe, ...).
+    Error(io::Error),
+    /// The server is shutting down.
+    Shutdown,
+}
+
+impl fmt::Display for End {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            End::Closed => write!(f, "closed by the autopilot"),
+            End::Error(e) => write!(f, "{e}"),
+            End::Shutdown => write!(f, "shutdown"),
+        }
+    }
+}
+
+/// Longest single blocking read, so the shutdown flag is checked often enough.
+const MAX_BLOCK: Duration = Duration::from_millis(100);
+
+/// The socket plus its current mode, so that mode switches cost a syscall only when they change.
+struct Conn {
+    stream: TcpStream,
+    nonblocking: bool,
+    read_timeout: Option<Duration>,
+}
+
+impl Conn {
+    fn set_nonblocking(&mut self, on: bool) -> io::Result<()> {
+        if self.nonblocking != on {
+            self.stream.set_nonblocking(on)?;
+            self.nonblocking = on;
+        }
+        Ok(())
+    }
+
+    fn set_read_timeout(&mut self, t: Duration) -> io::Result<()> {
+        if self.read_timeout != Some(t) {
+            self.stream.set_read_timeout(Some(t))?;
+            self.read_timeout = Some(t);
+        }
+        Ok(())
+    }
+}
+
+/// Per-connection state.
+struct Session {
+    lockstep: LockstepState,
+    /// Lockstep replies that asked for a step and have not been served yet.
+    pending_steps: u32,
+    /// When the current lockstep wait began, and whether it was logged as a stall.
+    waiting_since: Option<(Instant, bool)>,
+}
+
+impl Server {
+    /// Serve one autopilot until it disconnects or `shutdown` is set.
+    pub(super) fn serve(&mut self, stream: TcpStream, shutdown: &AtomicBool) -> End {
+        let mut conn = Conn {
+            stream,
+            nonblocking: false,
+            read_timeout: None,
+        };
+        if let Err(e) = conn
+            .stream
+            .set_nodelay(true)
+            .and_then(|()| conn.set_nonblocking(true))
+        {
+            return End::Error(e);
+        }
+        self.parser.clear();
+        self.writer.out.clear();
+        self.hil_state = None;
+        self.heartbeat = Every::new(1_000_000, self.sim.time_us());
+        self.pacer.reset();
+        self.freewheel_pacer.reset();
+        let mut s = Session {
+            lockstep: LockstepState::new(self.period_us),
+            pending_steps: 0,
+            waiting_since: None,
+        };
+        match self.session_loop(&mut conn, &mut s, shutdown) {
+            Ok(end) => end,
+            Err(e) => End::Error(e),
+        }
+    }
+
+    fn session_loop(
+        &mut self,
+        conn: &mut Conn,
+        s: &mut Session,
+        shutdown: &AtomicBool,
+    ) -> io::Result<End> {
+        loop {
+            if shutdown.load(Ordering::Relaxed) {
+                return Ok(End::Shutdown);
+            }
+            if !self.pump(conn, s)? {
+                return Ok(End::Closed);
+            }
+            if s.lockstep.is_active() {
+                if s.pending_steps > 0 {
+                    s.pending_steps -= 1;
+                    s.waiting_since = None;
+                    self.exchange(conn, s, true)?;
+                    continue;
+                }
+                let (since, logged) = *s.waiting_since.get_or_insert((Instant::now(), false));
+                let waited = since.elapsed();
+                if !logged && waited >= Duration::from_millis(self.cfg.stall_log_ms) {
+                    self.counters.stalls += 1;
+                    s.waiting_since = Some((since, true));
+                    self.log(format_args!(
+                        "no HIL_ACTUATOR_CONTROLS for {:.1} s of wall time at sim time {:.3} s; \
+                         still waiting",
+                        waited.as_secs_f64(),
+                        self.sim_s()
+                    ));
+                }
+                let spin = Duration::from_micros(self.cfg.spin_us);
+                if !self.wait_for_data(conn, spin, None)? {
+                    return Ok(End::Closed);
+                }
+            } else {
+                let next_us = self.sim.time_us() + self.period_us;
+                match self.freewheel_pacer.deadline(next_us) {
+                    Some(deadline) if deadline > Instant::now() => {
+                        if !self.wait_for_data(conn, Duration::ZERO, Some(deadline))? {
+                            return Ok(End::Closed);
+                        }
+                    }
+                    _ => self.exchange(conn, s, false)?,
+                }
+            }
+        }
+    }
+
+    /// Read and dispatch everything available without blocking. `Ok(false)`: end of stream.
+    fn pump(&mut self, conn: &mut Conn, s: &mut Session) -> io::Result<bool> {
+        loop {
+            while let Some(frame) = self.parser.next_frame() {
+                self.dispatch(frame, s);
+            }
+            if !self.writer.out.is_empty() {
+                self.flush(conn)?;
+            }
+            if s.pending_steps > 0 {
+                // Step first; whatever else is queued is read on the next pass.
+                return Ok(true);
+            }
+            match self.parser.fill_from(&mut conn.stream) {
+                Ok(0) => return Ok(false),
+                Ok(_) => {}
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                    if !self.parser.resync_stalled() {
+                        return Ok(true);
+                    }
+                }
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// Wait until bytes arrive (they land in the parser) or `deadline` passes: spin for `spin`
+    /// first, then block for at most [`MAX_BLOCK`] (the caller loops). `Ok(false)`: end of
+    /// stream.
+    fn wait_for_data(
+        &mut self,
+        conn: &mut Conn,
+        spin: Duration,
+        deadline: Option<Instant>,
+    ) -> io::Result<bool> {
+        let start = Instant::now();
+        if !spin.is_zero() {
+            loop {
+                match self.parser.fill_from(&mut conn.stream) {
+                    Ok(0) => return Ok(false),
+                    Ok(_) => return Ok(true),
+                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                        if start.elapsed() >= spin {
+                            break;
+                        }
+                        // Poll politely: three busy processes share two cores (DESIGN §8), and
+                        // the autopilot we are waiting for may need this one.
+                        std::thread::yield_now();
+                    }
+                    Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                    Err(e) => return Err(e),
+                }
+            }
+        }
+        let mut block = MAX_BLOCK;
+        if let Some(d) = deadline {
+            block = block.min(d.saturating_duration_since(Instant::now()));
+        }
+        if !self.writer.out.is_empty() {
+            // Output is still pending (the client reads slowly): come back soon to write more.
+            block = block.min(Duration::from_millis(1));
+        }
+        if block < Duration::from_micros(20) {
+            // Not worth two mode switches; let the caller act on the deadline.
+            return Ok(true);
+        }
+        conn.set_read_timeout(block)?;
+        conn.set_nonblocking(false)?;
+        let r = self.parser.fill_from(&mut conn.stream);
+        conn.set_nonblocking(true)?;
+        match r {
+            Ok(0) => Ok(false),
+            Ok(_) => Ok(true),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock
+                        | io::ErrorKind::TimedOut
+                        | io::ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(true)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    fn dispatch(&mut self, frame: Frame, s: &mut Session) {
+        let from = (frame.header.system_id as u8, frame.header.component_id);
+        match frame.msg {
+            MavMessage::HIL_ACTUATOR_CONTROLS(a) => {
+                let armed = a.mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                self.cmd = if armed {
+                    ActuatorCommand::from_controls(&a.controls)
+                } else {
+                    ActuatorCommand::default()
+                };
+                self.sim.set_command(&self.cmd);
+                self.watchdog.on_command(self.sim.time_us());
+                let lockstep_flag = a
+                    .flags
+                    .contains(HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP);
+                if lockstep_flag || s.lockstep.is_active() {
+                    match s.lockstep.on_controls(a.time_usec) {
+                        Reply::Step => s.pending_steps += 1,
+                        Reply::Drain => self.counters.drained_replies += 1,
+                    }
+                }
+            }
+            MavMessage::COMMAND_LONG(c) => self.on_command(c.command, c.param1, c.param2, from),
+            MavMessage::COMMAND_INT(c) => self.on_command(c.command, c.param1, c.param2, from),
+            // HEARTBEAT and anything else: nothing to do. PX4's first HEARTBEAT is only a
+            // wake-up; frames flow from the connection on.
+            _ => {}
+        }
+    }
+
+    /// Answer a command. The link is point-to-point, so every command is ours whatever its
+    /// target ids. Only SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION is supported.
+    fn on_command(&mut self, command: MavCmd, param1: f32, param2: f32, from: (u8, u8)) {
+        let result = if command != MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+            || param1 != HIL_STATE_QUATERNION_ID
+        {
+            MavResult::MAV_RESULT_UNSUPPORTED
+        } else if param2 == -1.0 {
+            self.hil_state = None;
+            MavResult::MAV_RESULT_ACCEPTED
+        } else if param2 == 0.0 {
+            // "Default rate": every frame, as Gazebo sends ground truth at full rate.
+            self.hil_state = Some(Every::new(0, self.sim.time_us()));
+            MavResult::MAV_RESULT_ACCEPTED
+        } else if param2.is_finite() && param2 > 0.0 {
+            self.hil_state = Some(Every::new(param2.round() as u64, self.sim.time_us()));
+            MavResult::MAV_RESULT_ACCEPTED
+        } else {
+            MavResult::MAV_RESULT_DENIED
+        };
+        self.writer
+            .push(&messages::command_ack(command, result, from));
+    }
+
+    /// Advance one control period and send the frame.
+    fn exchange(&mut self, conn: &mut Conn, s: &mut Session, lockstep: bool) -> io::Result<()> {
+        let frame = self.advance();
+        if lockstep {
+            self.counters.exchanges += 1;
+            self.pacer.pace(frame.time_us);
+        } else {
+            self.counters.freewheel_frames += 1;
+            if self.writer.out.len() > MAX_PENDING_OUT {
+                self.counters.dropped_frames += 1;
+                return Ok(());
+            }
+        }
+        self.emit_frame(&frame);
+        s.lockstep.on_frame_sent(frame.time_us);
+        self.flush(conn)
+    }
+
+    /// Append one frame's messages in protocol order, HIL_SENSOR last.
+    fn emit_frame(&mut self, frame: &SensorFrame) {
+        let t = frame.time_us;
+        if self.heartbeat.due(t) {
+            self.writer.push(&messages::heartbeat());
+        }
+        if let Some(gps) = &frame.gps {
+            let utc = self.utc_at_zero_us + t;
+            self.writer.push(&messages::hil_gps(utc, gps));
+        }
+        if let Some(m) = &frame.mocap {
+            self.writer.push(&messages::mocap_odometry(m));
+        }
+        if let Some(every) = &mut self.hil_state
+            && every.due(t)
+        {
+            self.writer
+                .push(&messages::hil_state_quaternion(&self.sim.truth()));
+        }
+        let (cmd, rpm, thrust) = self.commanded_rotors();
+        self.writer.push(&messages::actuator_status(
+            t,
+            &cmd,
+            &rpm,
+            &thrust,
+            &frame.actuators,
+        ));
+        self.writer
+            .push(&messages::hil_sensor(frame, &mut self.held));
+    }
+
+    /// Write as much pending output as the socket takes now.
+    fn flush(&mut self, conn: &mut Conn) -> io::Result<()> {
+        let out = &mut self.writer.out;
+        while !out.is_empty() {
+            match conn.stream.write(out) {
+                Ok(0) => return Err(io::ErrorKind::WriteZero.into()),
+                Ok(n) if n == out.len() => out.clear(),
+                Ok(n) => {
+                    out.drain(..n);
+                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+}
