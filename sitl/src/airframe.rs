@@ -208,18 +208,21 @@ impl Default for AeroConfig {
 /// Ground contact of the caged sphere with the plane z = 0 (NED).
 ///
 /// Normal: one-sided spring-damper on the penetration, tuned by natural frequency and damping
-/// ratio of the whole vehicle mass (critically damped: no bounce, ~0.1 mm static compression).
-/// Tangential: a stick spring-damper at the contact point clamped to Coulomb friction μN, so
-/// the resting vehicle does not creep. Rolling damping stops the sphere rolling on the ground.
+/// ratio of the whole vehicle mass (heavily damped: landings up to ~3 m/s do not rebound;
+/// 0.4 mm static compression). Tangential: a stick spring-damper at the contact point clamped
+/// to Coulomb friction μN, so the resting vehicle does not slide. Rolling/spinning: an angular
+/// stick spring-damper clamped to N·e (the cage rests on a strut facet of half-width e and
+/// must be tipped over its edge), so moderate pushes neither slide nor roll it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GroundConfig {
     /// Whether the ground plane exists (false for free-fall tests).
     pub enabled: bool,
-    /// Normal natural frequency with the vehicle mass [Hz]. Default 50 (estimate: stiff floor,
-    /// static compression g/ω² = 0.1 mm; must satisfy 2π f·dt ≤ 1.5).
+    /// Normal natural frequency with the vehicle mass [Hz]. Default 25 (estimate: stiff floor
+    /// and cage, static compression g/ω² = 0.4 mm).
     pub normal_frequency_hz: f64,
-    /// Normal damping ratio [-]. Default 1.0 (critically damped, no bounce).
+    /// Normal damping ratio [-]. Default 4 (estimate: overdamped so that a one-sided contact
+    /// does not rebound; the fast root ω(ζ + √(ζ² − 1)) must stay below 2/dt).
     pub normal_damping_ratio: f64,
     /// Tangential (stick) natural frequency of the contact point [Hz]. Default 30 (estimate).
     pub tangential_frequency_hz: f64,
@@ -227,21 +230,21 @@ pub struct GroundConfig {
     pub tangential_damping_ratio: f64,
     /// Coulomb friction coefficient μ [-]. Default 0.8 (estimate: cage on a lab floor).
     pub friction_coefficient: f64,
-    /// Rolling/spinning damping while in full contact [N·m·s/rad], scaled by N/(m g).
-    /// Default 1.5 (estimate).
-    pub rolling_damping_nm_s: f64,
+    /// Rolling-resistance arm e [m]: the largest rolling/spinning torque the contact holds is
+    /// N·e. Default 0.05 (estimate: half the strut-facet width of the cage).
+    pub rolling_resistance_arm_m: f64,
 }
 
 impl Default for GroundConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            normal_frequency_hz: 50.0,
-            normal_damping_ratio: 1.0,
+            normal_frequency_hz: 25.0,
+            normal_damping_ratio: 4.0,
             tangential_frequency_hz: 30.0,
             tangential_damping_ratio: 1.0,
             friction_coefficient: 0.8,
-            rolling_damping_nm_s: 1.5,
+            rolling_resistance_arm_m: 0.05,
         }
     }
 }

@@ -7,8 +7,9 @@
 //! - Ground: the caged sphere (centre = body origin) on the plane z = 0 (NED). Normal force is
 //!   a one-sided spring-damper on the penetration (Hunt–Crossley style clamp at 0, so it never
 //!   pulls), tangential force a stick spring-damper at the contact point limited to Coulomb
-//!   friction μN, plus rolling damping ∝ N. Stiffness is set by natural frequencies of the
-//!   vehicle mass so the ODE stays well inside RK4's stability region (ω dt ≤ 1.5).
+//!   friction μN, and a rolling/spinning stick spring-damper limited to N·e. Stiffnesses are
+//!   set by natural frequencies of the vehicle so the ODE stays inside RK4's stability region
+//!   (fastest root · dt ≤ 2, checked when the simulator is built).
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 
@@ -103,8 +104,10 @@ pub struct ContactForces {
     pub force_ned: Vector3<f64>,
     /// Contact torque about the body origin [N·m], NED.
     pub torque_ned: Vector3<f64>,
-    /// Time derivative of the tangential stick-spring elongation [m/s], north/east.
+    /// Rate of the tangential stick-spring elongation [m/s], north/east.
     pub slip_rate_ne: Vector2<f64>,
+    /// Rate of the rolling/spinning stick-spring angle [rad/s], NED.
+    pub twist_rate_ned: Vector3<f64>,
     /// Normal force [N] (0 when airborne).
     pub normal_n: f64,
 }
@@ -115,8 +118,23 @@ impl ContactForces {
         force_ned: Vector3::new(0.0, 0.0, 0.0),
         torque_ned: Vector3::new(0.0, 0.0, 0.0),
         slip_rate_ne: Vector2::new(0.0, 0.0),
+        twist_rate_ned: Vector3::new(0.0, 0.0, 0.0),
         normal_n: 0.0,
     };
+}
+
+/// Elongations of the contact's stick springs (integrated with the body state).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactState {
+    /// Tangential stick-spring elongation at the contact point [m], north/east.
+    pub slip_ne_m: Vector2<f64>,
+    /// Rolling/spinning stick-spring angle [rad], NED.
+    pub twist_ned_rad: Vector3<f64>,
+}
+
+/// Fastest eigenvalue magnitude of a spring-damper of natural frequency `w` and ratio `zeta`.
+fn fastest_root(w: f64, zeta: f64) -> f64 {
+    if zeta > 1.0 { w * (zeta + (zeta * zeta - 1.0).sqrt()) } else { w }
 }
 
 /// Caged sphere on the ground plane z = 0 (NED).
@@ -131,10 +149,13 @@ pub struct GroundContact {
     k_t: f64,
     c_t: f64,
     mu: f64,
-    /// Rolling damping per newton of normal force [N·m·s/rad/N].
-    roll_per_n: f64,
-    /// Largest natural frequency of the contact model [rad/s] (for the step-size check).
-    pub max_omega_rad_s: f64,
+    k_r: f64,
+    c_r: f64,
+    roll_arm_m: f64,
+    /// Conservative bound on the fastest contact eigenvalue [rad/s] (step-size check): the
+    /// normal root, and twice the tangential one (translation and rotation springs act on the
+    /// same contact point).
+    pub max_rate_rad_s: f64,
 }
 
 impl GroundContact {
@@ -150,7 +171,6 @@ impl GroundContact {
         // principal inertia as the stiffest case.
         let j_min = inertia_kg_m2.symmetric_eigenvalues().min().max(1e-9);
         let m_eff = 1.0 / (1.0 / m + r * r / j_min);
-        let weight = m * a.environment.gravity_m_s2;
         Self {
             enabled: g.enabled,
             radius_m: r,
@@ -159,8 +179,11 @@ impl GroundContact {
             k_t: m_eff * w_t * w_t,
             c_t: 2.0 * g.tangential_damping_ratio * m_eff * w_t,
             mu: g.friction_coefficient,
-            roll_per_n: if weight > 0.0 { g.rolling_damping_nm_s / weight } else { 0.0 },
-            max_omega_rad_s: w_n.max(w_t),
+            k_r: j_min * w_t * w_t,
+            c_r: 2.0 * g.tangential_damping_ratio * j_min * w_t,
+            roll_arm_m: g.rolling_resistance_arm_m,
+            max_rate_rad_s: fastest_root(w_n, g.normal_damping_ratio)
+                .max(2.0 * fastest_root(w_t, g.tangential_damping_ratio)),
         }
     }
 
@@ -177,48 +200,65 @@ impl GroundContact {
     }
 
     /// Contact forces at position `p_ned`, velocity `v_ned`, world angular rate `omega_ned`,
-    /// with tangential spring elongation `slip_ne`.
+    /// with stick-spring state `st`.
     #[inline]
     pub fn forces(
         &self,
         p_ned: &Vector3<f64>,
         v_ned: &Vector3<f64>,
         omega_ned: &Vector3<f64>,
-        slip_ne: &Vector2<f64>,
+        st: &ContactState,
     ) -> ContactForces {
         let pen = p_ned.z + self.radius_m;
         if !self.enabled || pen <= 0.0 {
             return ContactForces::NONE;
         }
+        // One-sided: the floor pushes, never pulls.
         let normal = (self.k_n * pen + self.c_n * v_ned.z).max(0.0);
         // Velocity of the cage material at the contact point r_c = (0, 0, r): v + ω × r_c.
         let r = self.radius_m;
         let vt = Vector2::new(v_ned.x + omega_ned.y * r, v_ned.y - omega_ned.x * r);
-        let mut ft = -self.k_t * slip_ne - self.c_t * vt;
-        let limit = self.mu * normal;
+        let mut ft = -self.k_t * st.slip_ne_m - self.c_t * vt;
+        let f_limit = self.mu * normal;
         let ft_norm = ft.norm();
-        if ft_norm > limit {
-            ft *= limit / ft_norm;
+        if ft_norm > f_limit {
+            ft *= f_limit / ft_norm;
+        }
+        let mut tr = -self.k_r * st.twist_ned_rad - self.c_r * omega_ned;
+        let t_limit = self.roll_arm_m * normal;
+        let tr_norm = tr.norm();
+        if tr_norm > t_limit {
+            tr *= t_limit / tr_norm;
         }
         let force_ned = Vector3::new(ft.x, ft.y, -normal);
         // r_c × F = (0, 0, r) × (fx, fy, −N) = (−r fy, r fx, 0), plus rolling resistance.
-        let torque_ned =
-            Vector3::new(-r * ft.y, r * ft.x, 0.0) - omega_ned * (self.roll_per_n * normal);
-        ContactForces { force_ned, torque_ned, slip_rate_ne: vt, normal_n: normal }
+        let torque_ned = Vector3::new(-r * ft.y, r * ft.x, 0.0) + tr;
+        ContactForces {
+            force_ned,
+            torque_ned,
+            slip_rate_ne: vt,
+            twist_rate_ned: *omega_ned,
+            normal_n: normal,
+        }
     }
 
-    /// After a step: keep the stick spring within the friction cone (the excess is slip), and
-    /// release it when the sphere has left the ground.
+    /// After a step: keep the stick springs within their friction limits (the excess is slip
+    /// or rolling), and release them when the sphere has left the ground.
     #[inline]
-    pub fn project_slip(&self, slip_ne: &mut Vector2<f64>, p_ned: &Vector3<f64>, normal_n: f64) {
+    pub fn project(&self, st: &mut ContactState, p_ned: &Vector3<f64>, normal_n: f64) {
         if !self.touching(p_ned) || normal_n <= 0.0 {
-            *slip_ne = Vector2::zeros();
+            *st = ContactState::default();
             return;
         }
         let limit = self.mu * normal_n / self.k_t;
-        let n = slip_ne.norm();
+        let n = st.slip_ne_m.norm();
         if n > limit {
-            *slip_ne *= limit / n;
+            st.slip_ne_m *= limit / n;
+        }
+        let limit = self.roll_arm_m * normal_n / self.k_r;
+        let n = st.twist_ned_rad.norm();
+        if n > limit {
+            st.twist_ned_rad *= limit / n;
         }
     }
 }

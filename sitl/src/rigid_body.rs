@@ -1,8 +1,8 @@
 //! Quaternion rigid body with a moving centre of gravity, integrated with fixed-step RK4.
 //!
 //! State (DESIGN §3): position p_ned and velocity v_ned of the body origin (cage centre, arm
-//! intersection), attitude q (Hamilton, body FRD → NED), body rate Ω_frd, plus the 2-D
-//! elongation of the ground-friction stick spring. The composite CoG sits at c_frd from the
+//! intersection), attitude q (Hamilton, body FRD → NED), body rate Ω_frd, plus the ground
+//! contact's stick-spring elongations (`environment::ContactState`). The composite CoG sits at c_frd from the
 //! origin (it moves with the shaft angles, see `sim`); Newton–Euler about the CoG:
 //!
 //! ```text
@@ -22,7 +22,7 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector2, Vector3};
 
-use crate::environment::GroundContact;
+use crate::environment::{ContactState, GroundContact};
 
 /// Kinematic state of the vehicle (what tests may set and truth reports).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,8 +87,8 @@ pub struct StepInputs {
 pub struct BodyState {
     /// Kinematic state.
     pub kin: VehicleState,
-    /// Ground friction stick-spring elongation [m], north/east.
-    pub slip_ne_m: Vector2<f64>,
+    /// Ground-contact stick springs.
+    pub contact: ContactState,
 }
 
 /// Means over one step (RK4-weighted) and contact information at its end.
@@ -111,6 +111,7 @@ struct X {
     q: Quaternion<f64>,
     w: Vector3<f64>,
     s: Vector2<f64>,
+    tw: Vector3<f64>,
 }
 
 #[derive(Clone, Copy)]
@@ -129,6 +130,7 @@ impl X {
             q: self.q + d.q * h,
             w: self.w + d.w * h,
             s: self.s + d.s * h,
+            tw: self.tw + d.tw * h,
         }
     }
 }
@@ -142,7 +144,8 @@ fn derivative(bp: &BodyParams, u: &StepInputs, x: &X) -> D {
     let omega_ned = r * w;
     // Drag through the cage centre, world frame (still air).
     let mut ext_ned = x.v * (-bp.drag_k_kg_m * x.v.norm());
-    let contact = bp.ground.forces(&x.p, &x.v, &omega_ned, &x.s);
+    let st = ContactState { slip_ne_m: x.s, twist_ned_rad: x.tw };
+    let contact = bp.ground.forces(&x.p, &x.v, &omega_ned, &st);
     ext_ned += contact.force_ned;
     let rt = r.transpose();
     let f_b = u.force_frd + rt * ext_ned;
@@ -157,7 +160,14 @@ fn derivative(bp: &BodyParams, u: &StepInputs, x: &X) -> D {
     a.z += bp.gravity_m_s2;
     let dq = x.q * Quaternion::new(0.0, w.x, w.y, w.z) * 0.5;
     D {
-        dx: X { p: x.v, v: a, q: dq, w: w_dot, s: contact.slip_rate_ne },
+        dx: X {
+            p: x.v,
+            v: a,
+            q: dq,
+            w: w_dot,
+            s: contact.slip_rate_ne,
+            tw: contact.twist_rate_ned,
+        },
         sf,
         normal: contact.normal_n,
     }
@@ -171,7 +181,8 @@ pub fn rk4_step(bp: &BodyParams, u: &StepInputs, state: &mut BodyState, dt_s: f6
         v: state.kin.v_ned,
         q: *state.kin.q_ned_frd.quaternion(),
         w: state.kin.omega_frd,
-        s: state.slip_ne_m,
+        s: state.contact.slip_ne_m,
+        tw: state.contact.twist_ned_rad,
     };
     let k1 = derivative(bp, u, &x0);
     let x1 = x0.add(&k1.dx, 0.5 * dt_s);
@@ -190,8 +201,9 @@ pub fn rk4_step(bp: &BodyParams, u: &StepInputs, state: &mut BodyState, dt_s: f6
     let w = x0.w + sum(|d| d.w) * h6;
     let q = x0.q + (k1.dx.q + (k2.dx.q + k3.dx.q) * 2.0 + k4.dx.q) * h6;
     let s = x0.s + (k1.dx.s + (k2.dx.s + k3.dx.s) * 2.0 + k4.dx.s) * h6;
+    let tw = x0.tw + sum(|d| d.tw) * h6;
     state.kin = VehicleState { p_ned: p, v_ned: v, q_ned_frd: UnitQuaternion::new_normalize(q), omega_frd: w };
-    state.slip_ne_m = s;
+    state.contact = ContactState { slip_ne_m: s, twist_ned_rad: tw };
     // Mean body rate: RK4 quadrature of Ω over the step (stage states x0, x1, x2, x3).
     let omega_mean = (x0.w + (x1.w + x2.w) * 2.0 + x3.w) / 6.0;
     StepOutputs {

@@ -160,8 +160,8 @@ pub use crate::rigid_body::VehicleState;
 pub const MIN_PHYSICS_RATE_HZ: f64 = 50.0;
 /// Highest accepted physics rate [Hz].
 pub const MAX_PHYSICS_RATE_HZ: f64 = 100_000.0;
-/// Largest ω·dt of the ground-contact springs that keeps RK4 well damped.
-const MAX_CONTACT_OMEGA_DT: f64 = 1.5;
+/// Largest (fastest contact root)·dt accepted; RK4 is stable to 2.78 on the negative real axis.
+const MAX_CONTACT_OMEGA_DT: f64 = 2.0;
 
 /// Error creating a simulator.
 #[derive(Debug, thiserror::Error)]
@@ -179,7 +179,7 @@ pub enum SimError {
     },
     /// The ground-contact springs are too stiff for the step.
     #[error(
-        "ground contact too stiff for {rate_hz} Hz physics (ω·dt = {omega_dt:.2} > 1.5): raise the \
+        "ground contact too stiff for {rate_hz} Hz physics (fastest contact root × dt = {omega_dt:.2} > 2): raise the \
          physics rate to at least {min_rate_hz:.0} Hz or lower ground.*_frequency_hz"
     )]
     ContactTooStiff {
@@ -195,7 +195,7 @@ pub enum SimError {
 /// The simulated vehicle: plant, actuators and sensors behind one stepping API.
 ///
 /// Time starts at 0 with the vehicle at rest on the ground (level, rotors stopped, shafts at
-/// 0), `p_ned.z = −cage_radius + m g / k_ground` (≈ −0.4499 m: 0.1 mm static compression).
+/// 0), `p_ned.z = −cage_radius + m g / k_ground` (≈ −0.4496 m: 0.4 mm static compression).
 /// `step()` advances the physics by exactly `physics_dt_us()` with the latched command;
 /// `sample_sensors()` is called at the exchange rate (any rate ≤ the physics rate). Everything
 /// random comes from `seed`; the same seed and call sequence give bit-identical results.
@@ -227,11 +227,11 @@ impl Simulator {
             message: "gives a singular inertia tensor".into(),
         })?;
         let ground = &plant.body.ground;
-        if ground.enabled && ground.max_omega_rad_s * dt_s > MAX_CONTACT_OMEGA_DT {
+        if ground.enabled && ground.max_rate_rad_s * dt_s > MAX_CONTACT_OMEGA_DT {
             return Err(SimError::ContactTooStiff {
                 rate_hz: physics_rate_hz,
-                omega_dt: ground.max_omega_rad_s * dt_s,
-                min_rate_hz: ground.max_omega_rad_s / MAX_CONTACT_OMEGA_DT,
+                omega_dt: ground.max_rate_rad_s * dt_s,
+                min_rate_hz: ground.max_rate_rad_s / MAX_CONTACT_OMEGA_DT,
             });
         }
         Ok(Self {

@@ -49,7 +49,7 @@ pub(super) fn airframe(a: &Airframe) -> Check {
     positive("ground.tangential_frequency_hz", g.tangential_frequency_hz)?;
     non_negative("ground.tangential_damping_ratio", g.tangential_damping_ratio)?;
     non_negative("ground.friction_coefficient", g.friction_coefficient)?;
-    non_negative("ground.rolling_damping_nm_s", g.rolling_damping_nm_s)?;
+    non_negative("ground.rolling_resistance_arm_m", g.rolling_resistance_arm_m)?;
     environment(a)?;
     positive("physics.rate_hz", a.physics.rate_hz)?;
     sensors(a)

@@ -13,10 +13,10 @@
 //! c = c_0 + (m_motor h / m) Σ (n_i(δ_i) − e1_i)   (motor CoG h above each shaft axis, along n_i)
 //! ```
 
-use nalgebra::{Matrix3, Vector2, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 use crate::airframe::Airframe;
-use crate::environment::GroundContact;
+use crate::environment::{ContactState, GroundContact};
 use crate::geometry::{Geometry, ROTORS};
 use crate::rigid_body::{BodyParams, BodyState, StepInputs, StepOutputs, VehicleState, rk4_step};
 use crate::rotor::{RPM_TO_RAD_S, RotorLag, RotorState, ThrustCurve};
@@ -82,7 +82,7 @@ impl Plant {
             dt_s,
             state: BodyState {
                 kin: VehicleState::at_rest(Vector3::zeros()),
-                slip_ne_m: Vector2::zeros(),
+                contact: ContactState::default(),
             },
             rotors: RotorState::default(),
             servos: ServoState::default(),
@@ -119,7 +119,7 @@ impl Plant {
     /// Place the vehicle; the friction spring is released and rest outputs refreshed.
     pub fn set_kinematics(&mut self, kin: &VehicleState) {
         self.state.kin = *kin;
-        self.state.slip_ne_m = Vector2::zeros();
+        self.state.contact = ContactState::default();
         self.refresh_cog();
         self.on_ground = self.body.ground.touching(&kin.p_ned);
         // Outputs as if at rest in this state, so an IMU sample before any step is sensible.
@@ -207,7 +207,7 @@ impl Plant {
         };
         self.last = rk4_step(&self.body, &inputs, &mut self.state, self.dt_s);
         let ground = self.body.ground;
-        ground.project_slip(&mut self.state.slip_ne_m, &self.state.kin.p_ned, self.last.normal_n);
+        ground.project(&mut self.state.contact, &self.state.kin.p_ned, self.last.normal_n);
         self.on_ground = ground.touching(&self.state.kin.p_ned);
     }
 }
