@@ -4,7 +4,7 @@
 //! Exit codes: 0 after SIGINT/SIGTERM (a second signal exits at once), 2 for bad arguments,
 //! 1 for runtime errors (airframe file, sockets).
 
-use std::net::{IpAddr, SocketAddr};
+use std::net::{IpAddr, SocketAddr, ToSocketAddrs};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -84,6 +84,18 @@ fn parse_speed(s: &str) -> Result<Speed, String> {
     }
 }
 
+/// `HOST:PORT` (an IP or a resolvable name) to one socket address.
+fn resolve(a: &str) -> Result<SocketAddr, UsageError> {
+    let bad = || UsageError(format!("--truth-addr `{a}`: expected HOST:PORT or `off`"));
+    if let Ok(addr) = a.parse() {
+        return Ok(addr);
+    }
+    a.to_socket_addrs()
+        .map_err(|_| bad())?
+        .next()
+        .ok_or_else(bad)
+}
+
 /// Usage error: reported like clap's, exit code 2.
 #[derive(Debug)]
 struct UsageError(String);
@@ -123,9 +135,7 @@ impl Args {
         server.truth = match self.truth_addr.as_deref() {
             Some("off") => None,
             Some(a) => Some(TruthConfig {
-                addr: a.parse().map_err(|_| {
-                    UsageError(format!("--truth-addr `{a}`: expected IP:PORT or `off`"))
-                })?,
+                addr: resolve(a)?,
                 rate_hz: truth_rate,
             }),
             None => Some(TruthConfig {

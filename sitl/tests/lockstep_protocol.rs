@@ -16,7 +16,8 @@ const SECOND: Duration = Duration::from_secs(1);
 
 #[test]
 fn freewheels_then_steps_exactly_once_per_reply() {
-    let server = InProcess::start(50, |_| {});
+    // Stalls are logged (and counted) after 150 ms here instead of 1 s.
+    let server = InProcess::start(50, |c| c.stall_log_ms = 150);
     let mut c = Client::connect(server.port);
     // Freewheel: frames keep coming without any reply, one control period apart.
     let mut times = Vec::new();
@@ -42,6 +43,10 @@ fn freewheels_then_steps_exactly_once_per_reply() {
     }
     let summary = server.stop();
     assert_eq!(summary.exchanges + summary.drained_replies, 15, "{summary}");
+    assert_eq!(
+        summary.stalls, 5,
+        "each 300 ms hold is one stall: {summary}"
+    );
     assert!(summary.freewheel_frames >= 5, "{summary}");
 }
 

@@ -96,4 +96,29 @@ fn real_time_factor_at_max_speed() {
     drop(c);
     let s = server.stop();
     assert_eq!(s.exchanges + s.drained_replies, n + 1);
+    paced_at_the_speed_factor();
+}
+
+/// `--speed-factor 4`: 1 s of sim time takes at least 0.25 s of wall time (and not much more).
+/// Runs after the max-speed measurement inside one test, since both use instance 59.
+fn paced_at_the_speed_factor() {
+    let server = InProcess::start(59, |c| {
+        c.speed = sitl::server::lockstep::Speed::Factor(4.0);
+        c.truth = None;
+    });
+    let mut c = Client::connect(server.port);
+    let mut f = enter_lockstep(&mut c, 1);
+    let t0 = f.time_us();
+    let wall = Instant::now();
+    while f.time_us() < t0 + 1_000_000 {
+        c.reply(f.time_us());
+        f = c.recv_frame(Duration::from_secs(2)).expect("frame");
+    }
+    let wall = wall.elapsed().as_secs_f64();
+    println!(
+        "speed factor 4: 1 s of sim time in {wall:.3} s wall (factor {:.2})",
+        1.0 / wall
+    );
+    assert!(wall >= 0.249, "ran faster than the speed factor: {wall} s");
+    assert!(wall < 1.0, "far slower than the speed factor: {wall} s");
 }

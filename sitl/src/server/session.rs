@@ -35,6 +35,9 @@ impl fmt::Display for End {
     }
 }
 
+/// Reads per [`Server::pump`] call (each up to the parser's free space, ≥ 8 KiB).
+const MAX_READS_PER_PUMP: usize = 16;
+
 /// Longest single blocking read, so the shutdown flag is checked often enough.
 const MAX_BLOCK: Duration = Duration::from_millis(100);
 
@@ -124,10 +127,12 @@ impl Server {
                     self.exchange(conn, s, true)?;
                     continue;
                 }
-                let (since, logged) = *s.waiting_since.get_or_insert((Instant::now(), false));
+                let (since, mut logged) = *s.waiting_since.get_or_insert((Instant::now(), false));
                 let waited = since.elapsed();
-                if !logged && waited >= Duration::from_millis(self.cfg.stall_log_ms) {
+                let stall = Duration::from_millis(self.cfg.stall_log_ms);
+                if !logged && waited >= stall {
                     self.counters.stalls += 1;
+                    logged = true;
                     s.waiting_since = Some((since, true));
                     self.log(format_args!(
                         "no HIL_ACTUATOR_CONTROLS for {:.1} s of wall time at sim time {:.3} s; \
@@ -137,7 +142,9 @@ impl Server {
                     ));
                 }
                 let spin = Duration::from_micros(self.cfg.spin_us);
-                if !self.wait_for_data(conn, spin, None)? {
+                // Wake at the stall threshold to log it on time; after that, wait on.
+                let deadline = (!logged).then(|| since + stall);
+                if !self.wait_for_data(conn, spin, deadline)? {
                     return Ok(End::Closed);
                 }
             } else {
@@ -156,7 +163,8 @@ impl Server {
 
     /// Read and dispatch everything available without blocking. `Ok(false)`: end of stream.
     fn pump(&mut self, conn: &mut Conn, s: &mut Session) -> io::Result<bool> {
-        loop {
+        // Bounded, so that a client flooding the link cannot starve the frames it should get.
+        for _ in 0..MAX_READS_PER_PUMP {
             while let Some(frame) = self.parser.next_frame() {
                 self.dispatch(frame, s);
             }
@@ -179,6 +187,7 @@ impl Server {
                 Err(e) => return Err(e),
             }
         }
+        Ok(true)
     }
 
     /// Wait until bytes arrive (they land in the parser) or `deadline` passes: spin for `spin`
