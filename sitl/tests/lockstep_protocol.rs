@@ -9,6 +9,7 @@ use lockstep_support::{Client, InProcess, controls_msg, enter_lockstep, truth_ad
 use mavlink_ext::airball::{COMMAND_LONG_DATA, MavCmd, MavMessage, MavResult};
 use sitl::airframe::Airframe;
 use sitl::server::codec::{FrameParser, FrameWriter, STX_V2};
+use sitl::server::lockstep::Speed;
 use sitl::sim::Simulator;
 
 const PERIOD_US: u64 = 4000;
@@ -328,7 +329,9 @@ fn ground_truth_udp_at_50_hz_of_sim_time() {
         }
         msgs
     });
-    let server = InProcess::max_speed(55);
+    // 10× rather than unpaced: the reader thread then never has to drain a burst larger than
+    // the socket buffer, even on a loaded machine.
+    let server = InProcess::start(55, |c| c.speed = Speed::Factor(10.0));
     let mut c = Client::connect(server.port);
     let mut f = enter_lockstep(&mut c, 1);
     let t0 = f.time_us();
