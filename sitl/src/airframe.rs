@@ -185,7 +185,11 @@ pub struct ServoConfig {
 
 impl Default for ServoConfig {
     fn default() -> Self {
-        Self { time_constant_s: 0.030, max_rate_deg_s: 300.0, travel_deg: 360.0 }
+        Self {
+            time_constant_s: 0.030,
+            max_rate_deg_s: 300.0,
+            travel_deg: 360.0,
+        }
     }
 }
 
@@ -201,7 +205,10 @@ pub struct AeroConfig {
 
 impl Default for AeroConfig {
     fn default() -> Self {
-        Self { drag_cda_m2: 0.15, angular_damping_nm_s: 0.025 }
+        Self {
+            drag_cda_m2: 0.15,
+            angular_damping_nm_s: 0.025,
+        }
     }
 }
 
@@ -337,20 +344,26 @@ const SHIPPED_TOML: &str = include_str!("../airframes/airball.toml");
 impl Airframe {
     /// Load and validate an airframe file.
     pub fn load(path: &Path) -> Result<Self, AirframeError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| AirframeError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| AirframeError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
     /// Parse and validate TOML text; `name` labels errors (usually the file path).
     pub fn from_toml_str(text: &str, name: &str) -> Result<Self, AirframeError> {
-        let airframe: Self = toml::from_str(text)
-            .map_err(|e| AirframeError::Parse { path: name.to_string(), message: e.to_string() })?;
-        airframe.validate().map_err(|(field, message)| AirframeError::Invalid {
+        let airframe: Self = toml::from_str(text).map_err(|e| AirframeError::Parse {
             path: name.to_string(),
-            field,
-            message,
+            message: e.to_string(),
         })?;
+        airframe
+            .validate()
+            .map_err(|(field, message)| AirframeError::Invalid {
+                path: name.to_string(),
+                field,
+                message,
+            })?;
         Ok(airframe)
     }
 

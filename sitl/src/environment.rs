@@ -34,7 +34,10 @@ pub struct Atmosphere {
 impl Atmosphere {
     /// From the environment section.
     pub fn new(env: &EnvironmentConfig) -> Self {
-        Self { p0_pa: env.sea_level_pressure_pa, t0_k: env.sea_level_temperature_c + 273.15 }
+        Self {
+            p0_pa: env.sea_level_pressure_pa,
+            t0_k: env.sea_level_temperature_c + 273.15,
+        }
     }
 
     /// Static pressure [Pa] at altitude `alt_m` [m AMSL].
@@ -134,7 +137,11 @@ pub struct ContactState {
 
 /// Fastest eigenvalue magnitude of a spring-damper of natural frequency `w` and ratio `zeta`.
 fn fastest_root(w: f64, zeta: f64) -> f64 {
-    if zeta > 1.0 { w * (zeta + (zeta * zeta - 1.0).sqrt()) } else { w }
+    if zeta > 1.0 {
+        w * (zeta + (zeta * zeta - 1.0).sqrt())
+    } else {
+        w
+    }
 }
 
 /// Caged sphere on the ground plane z = 0 (NED).

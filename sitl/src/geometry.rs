@@ -102,7 +102,10 @@ impl Geometry {
                 spin: SPIN[i],
             }
         });
-        Self { rotors, arm_length_m }
+        Self {
+            rotors,
+            arm_length_m,
+        }
     }
 }
 
@@ -113,7 +116,14 @@ mod tests {
     #[test]
     fn table_in_module_doc_matches_the_cross_products() {
         let g = Geometry::new(0.35);
-        let e2 = [[0., 1., 0.], [1., 0., 0.], [0., -1., 0.], [-1., 0., 0.], [0., -1., 0.], [0., 1., 0.]];
+        let e2 = [
+            [0., 1., 0.],
+            [1., 0., 0.],
+            [0., -1., 0.],
+            [-1., 0., 0.],
+            [0., -1., 0.],
+            [0., 1., 0.],
+        ];
         for (r, e) in g.rotors.iter().zip(e2) {
             assert_eq!(r.e2_frd, Vector3::from(e));
             for k in 0..8 {

@@ -144,7 +144,10 @@ fn derivative(bp: &BodyParams, u: &StepInputs, x: &X) -> D {
     let omega_ned = r * w;
     // Drag through the cage centre, world frame (still air).
     let mut ext_ned = x.v * (-bp.drag_k_kg_m * x.v.norm());
-    let st = ContactState { slip_ne_m: x.s, twist_ned_rad: x.tw };
+    let st = ContactState {
+        slip_ne_m: x.s,
+        twist_ned_rad: x.tw,
+    };
     let contact = bp.ground.forces(&x.p, &x.v, &omega_ned, &st);
     ext_ned += contact.force_ned;
     let rt = r.transpose();
@@ -192,9 +195,7 @@ pub fn rk4_step(bp: &BodyParams, u: &StepInputs, state: &mut BodyState, dt_s: f6
     let x3 = x0.add(&k3.dx, dt_s);
     let k4 = derivative(bp, u, &x3);
     let h6 = dt_s / 6.0;
-    let sum = |f: fn(&X) -> Vector3<f64>| {
-        f(&k1.dx) + (f(&k2.dx) + f(&k3.dx)) * 2.0 + f(&k4.dx)
-    };
+    let sum = |f: fn(&X) -> Vector3<f64>| f(&k1.dx) + (f(&k2.dx) + f(&k3.dx)) * 2.0 + f(&k4.dx);
     let dv = sum(|d| d.v);
     let p = x0.p + sum(|d| d.p) * h6;
     let v = x0.v + dv * h6;
@@ -202,8 +203,16 @@ pub fn rk4_step(bp: &BodyParams, u: &StepInputs, state: &mut BodyState, dt_s: f6
     let q = x0.q + (k1.dx.q + (k2.dx.q + k3.dx.q) * 2.0 + k4.dx.q) * h6;
     let s = x0.s + (k1.dx.s + (k2.dx.s + k3.dx.s) * 2.0 + k4.dx.s) * h6;
     let tw = x0.tw + sum(|d| d.tw) * h6;
-    state.kin = VehicleState { p_ned: p, v_ned: v, q_ned_frd: UnitQuaternion::new_normalize(q), omega_frd: w };
-    state.contact = ContactState { slip_ne_m: s, twist_ned_rad: tw };
+    state.kin = VehicleState {
+        p_ned: p,
+        v_ned: v,
+        q_ned_frd: UnitQuaternion::new_normalize(q),
+        omega_frd: w,
+    };
+    state.contact = ContactState {
+        slip_ne_m: s,
+        twist_ned_rad: tw,
+    };
     // Mean body rate: RK4 quadrature of Ω over the step (stage states x0, x1, x2, x3).
     let omega_mean = (x0.w + (x1.w + x2.w) * 2.0 + x3.w) / 6.0;
     StepOutputs {

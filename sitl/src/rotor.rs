@@ -32,8 +32,11 @@ impl ThrustCurve {
     /// Build from the rotor section and the thrust table (assumed validated).
     pub fn new(cfg: &RotorConfig, table: &ThrustTable) -> Self {
         let table_rpm = table.rpm.clone();
-        let table_thrust_n: Vec<f64> =
-            table.force_g.iter().map(|g| g * 1e-3 * STANDARD_GRAVITY_M_S2).collect();
+        let table_thrust_n: Vec<f64> = table
+            .force_g
+            .iter()
+            .map(|g| g * 1e-3 * STANDARD_GRAVITY_M_S2)
+            .collect();
         let uniform_step_rpm = (table_rpm.len() >= 2 && table_rpm[0] == 0.0)
             .then(|| table_rpm[1] - table_rpm[0])
             .filter(|step| {
@@ -83,14 +86,21 @@ impl ThrustCurve {
         }
         if rpm <= xs[0] {
             // Below the first point: the line through (0, 0), since a stopped prop has no thrust.
-            return if xs[0] > 0.0 { ys[0] * rpm / xs[0] } else { ys[0] };
+            return if xs[0] > 0.0 {
+                ys[0] * rpm / xs[0]
+            } else {
+                ys[0]
+            };
         }
         if rpm >= xs[n - 1] {
             return ys[n - 1];
         }
         let k = match self.uniform_step_rpm {
             Some(step) => ((rpm / step) as usize).min(n - 2),
-            None => xs.partition_point(|x| *x <= rpm).saturating_sub(1).min(n - 2),
+            None => xs
+                .partition_point(|x| *x <= rpm)
+                .saturating_sub(1)
+                .min(n - 2),
         };
         let (x0, x1, y0, y1) = (xs[k], xs[k + 1], ys[k], ys[k + 1]);
         y0 + (y1 - y0) * (rpm - x0) / (x1 - x0)
@@ -107,17 +117,29 @@ impl ThrustCurve {
         match self.model {
             ThrustModel::Quadratic => {
                 let (a, b) = (self.quad_a, self.quad_b);
-                if a > 0.0 { (-b + (b * b + 4.0 * a * thrust_n).sqrt()) / (2.0 * a) } else { thrust_n / b }
+                if a > 0.0 {
+                    (-b + (b * b + 4.0 * a * thrust_n).sqrt()) / (2.0 * a)
+                } else {
+                    thrust_n / b
+                }
             }
             ThrustModel::Table => {
                 let xs = &self.table_rpm;
                 let ys = &self.table_thrust_n;
                 if thrust_n <= ys[0] {
-                    return if ys[0] > 0.0 { xs[0] * thrust_n / ys[0] } else { xs[0] };
+                    return if ys[0] > 0.0 {
+                        xs[0] * thrust_n / ys[0]
+                    } else {
+                        xs[0]
+                    };
                 }
                 let k = ys.partition_point(|y| *y < thrust_n).clamp(1, ys.len() - 1);
                 let (x0, x1, y0, y1) = (xs[k - 1], xs[k], ys[k - 1], ys[k]);
-                if y1 > y0 { x0 + (x1 - x0) * (thrust_n - y0) / (y1 - y0) } else { x0 }
+                if y1 > y0 {
+                    x0 + (x1 - x0) * (thrust_n - y0) / (y1 - y0)
+                } else {
+                    x0
+                }
             }
         }
     }
@@ -160,9 +182,13 @@ impl RotorLag {
     /// Advance the rotor speeds one step towards `cmd_rpm` and refresh the thrusts.
     #[inline]
     pub fn step(&self, state: &mut RotorState, cmd_rpm: &[f64; ROTORS], curve: &ThrustCurve) {
-        for i in 0..ROTORS {
-            let err = cmd_rpm[i] - state.rpm[i];
-            let alpha = if err > 0.0 { self.alpha_up } else { self.alpha_down };
+        for (i, cmd) in cmd_rpm.iter().enumerate() {
+            let err = cmd - state.rpm[i];
+            let alpha = if err > 0.0 {
+                self.alpha_up
+            } else {
+                self.alpha_down
+            };
             let d = err * alpha;
             state.rpm[i] += d;
             state.rpm_dot[i] = d * self.inv_dt;

@@ -37,7 +37,11 @@ pub(crate) fn period_us(rate_hz: f64) -> u64 {
 /// Next due time after one that fired at `now_us`, keeping phase unless it fell behind.
 pub(crate) fn next_due(prev_due_us: u64, period_us: u64, now_us: u64) -> u64 {
     let next = prev_due_us.saturating_add(period_us);
-    if next <= now_us { now_us.saturating_add(period_us) } else { next }
+    if next <= now_us {
+        now_us.saturating_add(period_us)
+    } else {
+        next
+    }
 }
 
 /// Three independent N(0, σ²) draws.
@@ -66,7 +70,13 @@ impl Streams {
     fn new(seed: u64) -> Self {
         // Distinct odd multipliers (golden-ratio increments) decorrelate the streams.
         let s = |k: u64| SmallRng::seed_from_u64(seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        Self { imu: s(1), mag: s(2), baro: s(3), gps: s(4), mocap: s(5) }
+        Self {
+            imu: s(1),
+            mag: s(2),
+            baro: s(3),
+            gps: s(4),
+            mocap: s(5),
+        }
     }
 }
 
@@ -169,7 +179,8 @@ impl Sensors {
         let imu = self.sample_imu(vibration);
         let mag_gauss_frd = (time_us >= self.next_mag_us).then(|| {
             self.next_mag_us = next_due(self.next_mag_us, self.mag_period_us, time_us);
-            kin.q_ned_frd.inverse_transform_vector(&self.mag_field_ned_gauss)
+            kin.q_ned_frd
+                .inverse_transform_vector(&self.mag_field_ned_gauss)
                 + gauss3(&mut self.rng.mag, self.cfg.mag.noise_gauss)
         });
         let baro = (time_us >= self.next_baro_us).then(|| {
@@ -203,7 +214,12 @@ impl Sensors {
                 satellites: g.satellites,
             }
         });
-        SensorSample { imu, mag_gauss_frd, baro, gps }
+        SensorSample {
+            imu,
+            mag_gauss_frd,
+            baro,
+            gps,
+        }
     }
 
     fn sample_imu(&mut self, vibration: f64) -> ImuReading {
@@ -224,9 +240,12 @@ impl Sensors {
         self.gyro_bias_rad_s += gauss3(rng, c.gyro_bias_random_walk_rad_s2_rthz * sqrt_t);
         self.accel_bias_m_s2 += gauss3(rng, c.accel_bias_random_walk_m_s3_rthz * sqrt_t);
         let vib = vibration.clamp(0.0, 1.0);
-        let sg = c.gyro_noise_density_rad_s_rthz.hypot(c.gyro_vibration_density_rad_s_rthz * vib);
-        let sa =
-            c.accel_noise_density_m_s2_rthz.hypot(c.accel_vibration_density_m_s2_rthz * vib);
+        let sg = c
+            .gyro_noise_density_rad_s_rthz
+            .hypot(c.gyro_vibration_density_rad_s_rthz * vib);
+        let sa = c
+            .accel_noise_density_m_s2_rthz
+            .hypot(c.accel_vibration_density_m_s2_rthz * vib);
         let gyro = omega + self.gyro_bias_rad_s + gauss3(rng, sg * sqrt_fs);
         let accel = sf + self.accel_bias_m_s2 + gauss3(rng, sa * sqrt_fs);
         let clamp = |v: Vector3<f64>, r: f64| v.map(|x| x.clamp(-r, r));

@@ -45,8 +45,8 @@ impl ServoDynamics {
     /// Advance every shaft one step towards `cmd_rad` (clamped to the travel).
     #[inline]
     pub fn step(&self, state: &mut ServoState, cmd_rad: &[f64; ROTORS]) {
-        for i in 0..ROTORS {
-            let target = cmd_rad[i].clamp(-self.travel_rad, self.travel_rad);
+        for (i, cmd) in cmd_rad.iter().enumerate() {
+            let target = cmd.clamp(-self.travel_rad, self.travel_rad);
             let d = ((target - state.angle_rad[i]) * self.alpha)
                 .clamp(-self.max_step_rad, self.max_step_rad);
             let new = (state.angle_rad[i] + d).clamp(-self.travel_rad, self.travel_rad);

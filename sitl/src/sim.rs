@@ -219,7 +219,9 @@ impl Simulator {
         if !(MIN_PHYSICS_RATE_HZ..=MAX_PHYSICS_RATE_HZ).contains(&physics_rate_hz) {
             return Err(SimError::PhysicsRate(physics_rate_hz));
         }
-        airframe.validate().map_err(|(field, message)| SimError::Airframe { field, message })?;
+        airframe
+            .validate()
+            .map_err(|(field, message)| SimError::Airframe { field, message })?;
         let dt_us = ((1e6 / physics_rate_hz).round() as u64).max(1);
         let dt_s = dt_us as f64 * 1e-6;
         let plant = plant::Plant::new(&airframe, dt_s).ok_or_else(|| SimError::Airframe {
@@ -289,9 +291,17 @@ impl Simulator {
         let max_rpm = self.plant.curve.max_rpm();
         for i in 0..ROTORS {
             let t = cmd.throttle[i];
-            let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+            let t = if t.is_finite() {
+                t.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let s = cmd.shaft_rad[i];
-            let s = if s.is_finite() { s.clamp(-travel, travel) } else { 0.0 };
+            let s = if s.is_finite() {
+                s.clamp(-travel, travel)
+            } else {
+                0.0
+            };
             self.cmd.throttle[i] = t;
             self.cmd.shaft_rad[i] = s;
             self.cmd_rpm[i] = t * max_rpm;
@@ -310,8 +320,10 @@ impl Simulator {
         self.plant.step(&self.cmd_rpm, &self.cmd.shaft_rad);
         self.time_us += self.dt_us;
         let out = &self.plant.last;
-        self.sensors.accumulate(&out.specific_force_frd, &out.omega_frd);
-        self.sensors.measure_mocap(self.time_us, &self.plant.state.kin);
+        self.sensors
+            .accumulate(&out.specific_force_frd, &out.omega_frd);
+        self.sensors
+            .measure_mocap(self.time_us, &self.plant.state.kin);
     }
 
     /// Run `n` physics steps.

@@ -27,9 +27,18 @@ fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
 }
 
 /// Run one step with rotor `i` alone at steady `rpm` and shaft `delta`; return (F/m, Ω̇).
-fn one_rotor(a: &Airframe, i: usize, rpm: f64, delta: f64, omega: Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+fn one_rotor(
+    a: &Airframe,
+    i: usize,
+    rpm: f64,
+    delta: f64,
+    omega: Vector3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
     let mut sim = Simulator::new(a.clone(), 0, 1000.0).expect("sim");
-    sim.set_state(&VehicleState { omega_frd: omega, ..VehicleState::at_rest(v(0.0, 0.0, -10.0)) });
+    sim.set_state(&VehicleState {
+        omega_frd: omega,
+        ..VehicleState::at_rest(v(0.0, 0.0, -10.0))
+    });
     let mut rpms = [0.0; 6];
     rpms[i] = rpm;
     let mut shafts = [0.0; 6];
@@ -59,8 +68,22 @@ fn rotor_by_rotor_force_and_torque_directions() {
     ];
     // Hand-derived lever torque directions d a_i × n_i at δ = 0 (pitch up for the front rotor,
     // roll right for the left rotor, nose down for the top rotor pushing forward, ...) and 90°.
-    let lever0 = [v(0., 1., 0.), v(1., 0., 0.), v(0., -1., 0.), v(-1., 0., 0.), v(0., -1., 0.), v(0., 1., 0.)];
-    let lever90 = [v(0., 0., 1.), v(0., 0., 1.), v(0., 0., 1.), v(0., 0., 1.), v(-1., 0., 0.), v(-1., 0., 0.)];
+    let lever0 = [
+        v(0., 1., 0.),
+        v(1., 0., 0.),
+        v(0., -1., 0.),
+        v(-1., 0., 0.),
+        v(0., -1., 0.),
+        v(0., 1., 0.),
+    ];
+    let lever90 = [
+        v(0., 0., 1.),
+        v(0., 0., 1.),
+        v(0., 0., 1.),
+        v(0., 0., 1.),
+        v(-1., 0., 0.),
+        v(-1., 0., 0.),
+    ];
     let rpm = 4000.0;
     let f = 4000.0 * 0.00463; // ≈ thesis k·RPM
     for (i, (n0, n90, s, arm)) in table.iter().enumerate() {
@@ -68,16 +91,29 @@ fn rotor_by_rotor_force_and_torque_directions() {
             let (sf, w_dot) = one_rotor(&a, i, rpm, delta, Vector3::zeros());
             let thrust = sf.norm() * m;
             assert!((thrust - f).abs() < 0.05, "rotor {} thrust {thrust}", i + 1);
-            assert!((sf / sf.norm() - n).norm() < 1e-9, "rotor {} δ {delta}: F along {sf}", i + 1);
+            assert!(
+                (sf / sf.norm() - n).norm() < 1e-9,
+                "rotor {} δ {delta}: F along {sf}",
+                i + 1
+            );
             // The lever really is d a_i × F.
             assert!((arm.cross(n) - lever).norm() < 1e-12);
             // Expected torque: lever d f (a × n) plus reaction −s κ f n; gyro terms vanish
             // (Ω = 0, δ̇ = 0, ω̇ = 0).
             let expected = lever * (d * thrust) - n * (s * kappa * thrust);
             let got = w_dot * j;
-            assert!((got - expected).norm() < 1e-3 * expected.norm(), "rotor {} δ {delta}: M {got} expected {expected}", i + 1);
+            assert!(
+                (got - expected).norm() < 1e-3 * expected.norm(),
+                "rotor {} δ {delta}: M {got} expected {expected}",
+                i + 1
+            );
             // Reaction sign: s = +1 rotors push the body opposite to n about n.
-            assert!((got.dot(n) + s * kappa * thrust).abs() < 1e-3, "rotor {} reaction {}", i + 1, got.dot(n));
+            assert!(
+                (got.dot(n) + s * kappa * thrust).abs() < 1e-3,
+                "rotor {} reaction {}",
+                i + 1,
+                got.dot(n)
+            );
         }
     }
 }
@@ -93,7 +129,11 @@ fn gyroscopic_torque_is_minus_omega_cross_rotor_momentum() {
     let (_, w_dot_still) = one_rotor(&a, 0, rpm, 0.0, Vector3::zeros());
     let (_, w_dot_pitching) = one_rotor(&a, 0, rpm, 0.0, v(0.0, 1.0, 0.0));
     let roll = (w_dot_pitching.x - w_dot_still.x) * j;
-    assert!((roll - jr * w).abs() < 0.02 * jr * w, "gyro roll torque {roll} vs {}", jr * w);
+    assert!(
+        (roll - jr * w).abs() < 0.02 * jr * w,
+        "gyro roll torque {roll} vs {}",
+        jr * w
+    );
 }
 
 #[test]
@@ -113,16 +153,25 @@ fn shaft_rate_and_spin_up_reaction_torques() {
         cmd.shaft_rad[4] = shaft_cmd;
         sim.set_command(&cmd);
         sim.step();
-        (sim.state().omega_frd * (j / 1e-3), sim.truth().actuators.shaft_rad[4])
+        (
+            sim.state().omega_frd * (j / 1e-3),
+            sim.truth().actuators.shaft_rad[4],
+        )
     };
     let (m_still, _) = run(0.0);
     let (m_slew, d1) = run(3.0);
     let rate = d1 / 1e-3;
-    assert!((rate - 300f64.to_radians()).abs() < 1e-9, "rate-limited slew {rate}");
+    assert!(
+        (rate - 300f64.to_radians()).abs() < 1e-9,
+        "rate-limited slew {rate}"
+    );
     let dy = m_slew.y - m_still.y;
     let expected = jr * w * rate;
     // The lever torque also turns by the half-step angle (0.15°), hence 3 % tolerance.
-    assert!((dy - expected).abs() < 0.03 * expected, "shaft-rate torque {dy} vs {expected}");
+    assert!(
+        (dy - expected).abs() < 0.03 * expected,
+        "shaft-rate torque {dy} vs {expected}"
+    );
 
     // Spin-up from rest: −J_r ω̇ s n about +x (n = +x, s = +1), plus the drag reaction −κ f.
     let mut sim = Simulator::new(a.clone(), 0, 1000.0).expect("sim");
@@ -136,7 +185,10 @@ fn shaft_rate_and_spin_up_reaction_torques() {
     let mx = sim.state().omega_frd.x * (j / 1e-3);
     let f_mid = 0.5 * sim.truth().actuators.thrust_n[4];
     let expected = -jr * w_dot - 0.02 * f_mid;
-    assert!((mx - expected).abs() < 0.02 * expected.abs(), "spin-up torque {mx} vs {expected}");
+    assert!(
+        (mx - expected).abs() < 0.02 * expected.abs(),
+        "spin-up torque {mx} vs {expected}"
+    );
 }
 
 #[test]
@@ -148,14 +200,20 @@ fn rotor_speed_lags_with_separate_up_and_down_time_constants() {
     sim.step_n(40); // τ_up = 40 ms
     let rpm = sim.truth().actuators.rpm[0];
     let target = 0.5 * 7372.0;
-    assert!((rpm / target - (1.0 - (-1.0f64).exp())).abs() < 1e-3, "after τ_up: {rpm}");
+    assert!(
+        (rpm / target - (1.0 - (-1.0f64).exp())).abs() < 1e-3,
+        "after τ_up: {rpm}"
+    );
     sim.step_n(460);
     assert!((sim.truth().actuators.rpm[0] - target).abs() < 0.05); // e^{-12.5} of 3686 RPM
     cmd.throttle[0] = 0.0;
     sim.set_command(&cmd);
     sim.step_n(60); // τ_down = 60 ms
     let rpm = sim.truth().actuators.rpm[0];
-    assert!((rpm / target - (-1.0f64).exp()).abs() < 2e-3, "after τ_down: {rpm}");
+    assert!(
+        (rpm / target - (-1.0f64).exp()).abs() < 2e-3,
+        "after τ_down: {rpm}"
+    );
 }
 
 #[test]
@@ -188,7 +246,10 @@ fn servo_lag_rate_limit_and_travel_limit() {
     sim.set_command(&cmd);
     sim.step_n(30);
     let frac = shaft(&sim) / 5f64.to_radians();
-    assert!((frac - (1.0 - (-1.0f64).exp())).abs() < 2e-3, "lag fraction {frac}");
+    assert!(
+        (frac - (1.0 - (-1.0f64).exp())).abs() < 2e-3,
+        "lag fraction {frac}"
+    );
     // Large step (to +360°): rate limited at 300 °/s, never beyond the travel.
     cmd.shaft_rad[2] = 400f64.to_radians(); // beyond travel: clamped to 360°
     sim.set_command(&cmd);
@@ -202,14 +263,26 @@ fn servo_lag_rate_limit_and_travel_limit() {
         prev = now;
         assert!(now <= 360f64.to_radians() + 1e-12);
     }
-    assert!((max_rate - 300f64.to_radians()).abs() < 1e-9, "max rate {} °/s", max_rate.to_degrees());
-    assert!((shaft(&sim) - 360f64.to_radians()).abs() < 1e-6, "at travel end: {}", shaft(&sim).to_degrees());
+    assert!(
+        (max_rate - 300f64.to_radians()).abs() < 1e-9,
+        "max rate {} °/s",
+        max_rate.to_degrees()
+    );
+    assert!(
+        (shaft(&sim) - 360f64.to_radians()).abs() < 1e-6,
+        "at travel end: {}",
+        shaft(&sim).to_degrees()
+    );
     // From +360° to −360° goes the long way round (continuous angle, cable wrap): after 1 s
     // it has moved 300°, and takes ≥ 2.4 s for the 720°.
     cmd.shaft_rad[2] = -360f64.to_radians();
     sim.set_command(&cmd);
     sim.step_n(1000);
-    assert!((shaft(&sim).to_degrees() - 60.0).abs() < 1e-6, "{}", shaft(&sim).to_degrees());
+    assert!(
+        (shaft(&sim).to_degrees() - 60.0).abs() < 1e-6,
+        "{}",
+        shaft(&sim).to_degrees()
+    );
     sim.step_n(1300);
     assert!(shaft(&sim).to_degrees() > -360.0 + 1e-3);
     sim.step_n(700);
@@ -224,7 +297,11 @@ fn turning_a_shaft_moves_the_cog_as_predicted_and_pitches_the_hover() {
     assert!(sim.cog_offset_frd_m().norm() < 1e-15, "trimmed at δ = 0");
     // Rotor 5 (top, e1 = +x, e2 = −y) turned 90°: its motor moves from +x·h to −y·h.
     sim.set_actuator_state(&[0.0; 6], &[0.0, 0.0, 0.0, 0.0, FRAC_PI_2, 0.0]);
-    assert!((sim.cog_offset_frd_m() - v(-k, -k, 0.0)).norm() < 1e-12, "{}", sim.cog_offset_frd_m());
+    assert!(
+        (sim.cog_offset_frd_m() - v(-k, -k, 0.0)).norm() < 1e-12,
+        "{}",
+        sim.cog_offset_frd_m()
+    );
     // Turned 180°: the motor is behind the shaft: CoG 2k ≈ 1.93 mm aft.
     sim.set_actuator_state(&[0.0; 6], &[0.0, 0.0, 0.0, 0.0, std::f64::consts::PI, 0.0]);
     let c = sim.cog_offset_frd_m();
@@ -233,10 +310,15 @@ fn turning_a_shaft_moves_the_cog_as_predicted_and_pitches_the_hover() {
 
     // In level hover the aft CoG is a nose-up disturbance torque m g·|c_x| (the thesis's
     // "weight of motor 5"): Ω̇_y = m g 2k / J_yy.
-    let throttle = sim.thrust_curve().command_for_thrust(a.body.mass_kg * G / 4.0);
+    let throttle = sim
+        .thrust_curve()
+        .command_for_thrust(a.body.mass_kg * G / 4.0);
     let rpm = throttle * 7372.0;
     sim.set_state(&VehicleState::at_rest(v(0.0, 0.0, -5.0)));
-    sim.set_actuator_state(&[rpm, rpm, rpm, rpm, 0.0, 0.0], &[0.0, 0.0, 0.0, 0.0, std::f64::consts::PI, 0.0]);
+    sim.set_actuator_state(
+        &[rpm, rpm, rpm, rpm, 0.0, 0.0],
+        &[0.0, 0.0, 0.0, 0.0, std::f64::consts::PI, 0.0],
+    );
     let mut cmd = ActuatorCommand::default();
     cmd.throttle[..4].fill(throttle);
     cmd.shaft_rad[4] = std::f64::consts::PI;
@@ -244,5 +326,8 @@ fn turning_a_shaft_moves_the_cog_as_predicted_and_pitches_the_hover() {
     sim.step_n(100);
     let expected = a.body.mass_kg * G * 2.0 * k / 0.30 * 0.1;
     let wy = sim.state().omega_frd.y;
-    assert!((wy - expected).abs() < 0.03 * expected, "pitch rate after 0.1 s {wy} vs {expected}");
+    assert!(
+        (wy - expected).abs() < 0.03 * expected,
+        "pitch rate after 0.1 s {wy} vs {expected}"
+    );
 }

@@ -27,7 +27,10 @@ fn expect_error(tag: &str, text: &str, field: &str, what: &str) {
     let err = r.expect_err("variant must be rejected");
     let msg = err.to_string();
     println!("{tag}: {msg}");
-    assert!(msg.contains(&path.display().to_string()), "{tag}: no file name in: {msg}");
+    assert!(
+        msg.contains(&path.display().to_string()),
+        "{tag}: no file name in: {msg}"
+    );
     assert!(msg.contains(field), "{tag}: no field `{field}` in: {msg}");
     assert!(msg.contains(what), "{tag}: no `{what}` in: {msg}");
 }
@@ -66,7 +69,10 @@ fn wrong_type_is_rejected_naming_the_field() {
 
 #[test]
 fn unknown_field_is_rejected_naming_the_field() {
-    let text = shipped_text().replace("cage_radius_m = 0.45", "cage_radius_m = 0.45\ncage_colour = 3");
+    let text = shipped_text().replace(
+        "cage_radius_m = 0.45",
+        "cage_radius_m = 0.45\ncage_colour = 3",
+    );
     expect_error("unknown_field", &text, "cage_colour", "unknown field");
 }
 
@@ -77,7 +83,12 @@ fn missing_field_is_rejected_naming_the_field() {
         .filter(|l| !l.starts_with("drag_torque_ratio_m"))
         .map(|l| format!("{l}\n"))
         .collect();
-    expect_error("missing_field", &text, "drag_torque_ratio_m", "missing field");
+    expect_error(
+        "missing_field",
+        &text,
+        "drag_torque_ratio_m",
+        "missing field",
+    );
 }
 
 #[test]
@@ -89,7 +100,12 @@ fn negative_mass_is_rejected_naming_the_field() {
 #[test]
 fn inconsistent_thrust_table_is_rejected() {
     let text = shipped_text().replace("0.0, 73.72, 147.44,", "0.0, 73.72, 73.72,");
-    expect_error("table_order", &text, "thrust_table.rpm[2]", "strictly increasing");
+    expect_error(
+        "table_order",
+        &text,
+        "thrust_table.rpm[2]",
+        "strictly increasing",
+    );
 }
 
 #[test]

@@ -23,12 +23,20 @@ fn free_fall_follows_half_g_t_squared_and_the_imu_reads_zero() {
         let truth = sim.truth();
         let z_expected = z0 + 0.5 * G * t * t;
         // RK4 is exact for constant acceleration: only rounding remains.
-        assert!((truth.p_ned.z - z_expected).abs() < 1e-9, "t {t}: z {} vs {z_expected}", truth.p_ned.z);
+        assert!(
+            (truth.p_ned.z - z_expected).abs() < 1e-9,
+            "t {t}: z {} vs {z_expected}",
+            truth.p_ned.z
+        );
         assert!((truth.v_ned.z - G * t).abs() < 1e-10);
         assert!(truth.p_ned.xy().norm() == 0.0);
         assert!((truth.a_ned - Vector3::new(0.0, 0.0, G)).norm() < 1e-9);
         assert!(!truth.on_ground);
-        assert!(sim.specific_force_frd().norm() < 1e-12, "sf {}", sim.specific_force_frd());
+        assert!(
+            sim.specific_force_frd().norm() < 1e-12,
+            "sf {}",
+            sim.specific_force_frd()
+        );
         let f = sim.sample_sensors();
         noise_sum += f.imu.accel_frd - sim.imu_biases().1;
     }
@@ -50,7 +58,10 @@ fn free_fall_with_drag_approaches_terminal_velocity() {
     sim.step_n(30_000);
     // v(t) = v_T tanh(g t / v_T); at 30 s that is v_T to 1e-6.
     let v = sim.truth().v_ned.z;
-    assert!((v - v_terminal).abs() < 1e-3 * v_terminal, "v {v}, terminal {v_terminal}");
+    assert!(
+        (v - v_terminal).abs() < 1e-3 * v_terminal,
+        "v {v}, terminal {v_terminal}"
+    );
     // The IMU then reads drag = weight: −g on body z (FRD, level): specific force upward.
     assert!((sim.specific_force_frd().z + G).abs() < 1e-2);
 }
@@ -59,10 +70,16 @@ fn free_fall_with_drag_approaches_terminal_velocity() {
 fn hover_command(sim: &Simulator) -> (ActuatorCommand, f64) {
     let m = sim.airframe().body.mass_kg;
     let per_rotor = m * G / 4.0;
-    assert!((per_rotor - 12.21).abs() < 0.005, "hover thrust {per_rotor}");
+    assert!(
+        (per_rotor - 12.21).abs() < 0.005,
+        "hover thrust {per_rotor}"
+    );
     let throttle = sim.thrust_curve().command_for_thrust(per_rotor);
     // The thesis table is k = 0.00463 N/RPM: 12.21 N ↔ ≈ 2637 RPM ↔ 35.8 % command.
-    assert!((throttle * 7372.0 - 12.21 / 0.00463).abs() < 15.0, "throttle {throttle}");
+    assert!(
+        (throttle * 7372.0 - 12.21 / 0.00463).abs() < 15.0,
+        "throttle {throttle}"
+    );
     let mut cmd = ActuatorCommand::default();
     cmd.throttle[..4].fill(throttle);
     (cmd, throttle)
@@ -82,7 +99,12 @@ fn level_hover_allocation_holds_altitude_and_attitude() {
     for _ in 0..5 {
         sim.step_n(1000);
         let t = sim.truth();
-        assert!((t.p_ned - start.p_ned).norm() < 1e-3, "drifted to {} at {} µs", t.p_ned, t.time_us);
+        assert!(
+            (t.p_ned - start.p_ned).norm() < 1e-3,
+            "drifted to {} at {} µs",
+            t.p_ned,
+            t.time_us
+        );
         assert!(t.q_ned_frd.angle() < 1e-6 && t.omega_frd.norm() < 1e-6);
         let thrust: f64 = t.actuators.thrust_n.iter().sum();
         assert!((thrust - 4.98 * G).abs() < 1e-3, "total thrust {thrust}");

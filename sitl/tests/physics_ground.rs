@@ -21,7 +21,10 @@ fn quad_command(throttle: f64) -> ActuatorCommand {
 fn resting_vehicle_reads_minus_g_and_does_not_move() {
     let mut sim = Simulator::new(Airframe::default(), 7, 1000.0).expect("sim");
     let z0 = sim.truth().p_ned.z;
-    assert!((z0 + 0.45).abs() < 1e-3, "rests with its centre one cage radius up: {z0}");
+    assert!(
+        (z0 + 0.45).abs() < 1e-3,
+        "rests with its centre one cage radius up: {z0}"
+    );
     assert_eq!(z0, sim.rest_z_m());
     assert!(sim.truth().on_ground);
     let mut sum = Vector3::zeros();
@@ -38,11 +41,19 @@ fn resting_vehicle_reads_minus_g_and_does_not_move() {
     let mean = sum / f64::from(n);
     // White noise σ per 250 Hz sample = 9.81e-4·√250 = 0.0155 m/s²; 5σ of the mean of 250.
     let bound = 5.0 * 9.81e-4 * 250f64.sqrt() / f64::from(n).sqrt();
-    assert!((mean.z + G).abs() < bound, "mean z {} (bound {bound})", mean.z);
+    assert!(
+        (mean.z + G).abs() < bound,
+        "mean z {} (bound {bound})",
+        mean.z
+    );
     assert!(mean.x.abs() < bound && mean.y.abs() < bound, "mean {mean}");
     // No jitter and no creep: the state is an exact equilibrium.
     let t = sim.truth();
-    assert!((t.p_ned - Vector3::new(0.0, 0.0, z0)).norm() < 1e-9, "{}", t.p_ned);
+    assert!(
+        (t.p_ned - Vector3::new(0.0, 0.0, z0)).norm() < 1e-9,
+        "{}",
+        t.p_ned
+    );
     assert!(t.v_ned.norm() < 1e-9 && t.omega_frd.norm() < 1e-12);
     assert!(t.on_ground);
 }
@@ -62,7 +73,10 @@ fn take_off_climb_descend_and_touch_down_without_bounce() {
     }
     let lift_off_us = lift_off_us.expect("lifted off");
     // Thrust crosses the weight after ≈ τ·ln(1.2/0.2) = 72 ms of spin-up (τ_up = 40 ms).
-    assert!((50_000..150_000).contains(&lift_off_us), "lift-off at {lift_off_us} µs");
+    assert!(
+        (50_000..150_000).contains(&lift_off_us),
+        "lift-off at {lift_off_us} µs"
+    );
     let t = sim.truth();
     assert!(t.p_ned.z < -1.0 && t.v_ned.z < -0.5, "climbing: {t:?}");
     assert!(sim.ground_normal_force_n() == 0.0);
@@ -85,7 +99,11 @@ fn take_off_climb_descend_and_touch_down_without_bounce() {
         assert!(sim.truth().on_ground, "bounced at {} µs", sim.time_us());
     }
     let t = sim.truth();
-    assert!((t.p_ned.z - rest_z).abs() < 1e-4, "z {} rest {rest_z}", t.p_ned.z);
+    assert!(
+        (t.p_ned.z - rest_z).abs() < 1e-4,
+        "z {} rest {rest_z}",
+        t.p_ned.z
+    );
     assert!(t.v_ned.norm() < 1e-4, "v {}", t.v_ned);
     // Vertical flight with balanced rotors: no horizontal motion, no rotation.
     assert!(t.p_ned.xy().norm() < 1e-9 && t.q_ned_frd.angle() < 1e-9);

@@ -37,7 +37,9 @@ fn torque_free_rotation_conserves_energy_and_angular_momentum_for_60_s() {
         q_ned_frd: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0),
         omega_frd: omega0,
     };
-    let mut sim = Simulator::new(a, 5, 1000.0).expect("sim").with_initial_state(&start);
+    let mut sim = Simulator::new(a, 5, 1000.0)
+        .expect("sim")
+        .with_initial_state(&start);
     let energy = |s: &VehicleState| 0.5 * s.omega_frd.dot(&(j * s.omega_frd));
     let momentum = |s: &VehicleState| s.q_ned_frd * (j * s.omega_frd);
     let (e0, l0) = (energy(&start), momentum(&start));
@@ -67,10 +69,12 @@ fn full_turn_about_each_axis_returns_to_start_without_singularity() {
         let a = torque_free_airframe([0.30, 0.30, 0.30], [0.0; 3]);
         let mut omega = Vector3::zeros();
         omega[axis] = TAU / 2.0; // one full turn in 2 s
-        let mut sim = Simulator::new(a, 5, 1000.0).expect("sim").with_initial_state(&VehicleState {
-            omega_frd: omega,
-            ..VehicleState::at_rest(Vector3::new(0.0, 0.0, -10.0))
-        });
+        let mut sim = Simulator::new(a, 5, 1000.0)
+            .expect("sim")
+            .with_initial_state(&VehicleState {
+                omega_frd: omega,
+                ..VehicleState::at_rest(Vector3::new(0.0, 0.0, -10.0))
+            });
         for k in 1..=2000u32 {
             sim.step();
             let q = sim.state().q_ned_frd;
@@ -87,7 +91,11 @@ fn full_turn_about_each_axis_returns_to_start_without_singularity() {
             }
         }
         let q = sim.state().q_ned_frd;
-        assert!(q.angle() < 1e-9, "axis {axis}: {} rad left after a full turn", q.angle());
+        assert!(
+            q.angle() < 1e-9,
+            "axis {axis}: {} rad left after a full turn",
+            q.angle()
+        );
         assert!((sim.state().omega_frd - omega).norm() < 1e-12);
     }
 }
@@ -110,5 +118,8 @@ fn tumbling_with_gravity_and_ground_keeps_a_unit_quaternion() {
         assert!(s.p_ned.iter().all(|x| x.is_finite()));
     }
     let t = sim.truth();
-    assert!(t.on_ground && t.v_ned.norm() < 1e-3 && t.omega_frd.norm() < 1e-3, "{t:?}");
+    assert!(
+        t.on_ground && t.v_ned.norm() < 1e-3 && t.omega_frd.norm() < 1e-3,
+        "{t:?}"
+    );
 }

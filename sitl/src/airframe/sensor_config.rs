@@ -67,7 +67,10 @@ pub struct MagConfig {
 
 impl Default for MagConfig {
     fn default() -> Self {
-        Self { rate_hz: 100.0, noise_gauss: 0.003 }
+        Self {
+            rate_hz: 100.0,
+            noise_gauss: 0.003,
+        }
     }
 }
 
@@ -83,7 +86,10 @@ pub struct BaroConfig {
 
 impl Default for BaroConfig {
     fn default() -> Self {
-        Self { rate_hz: 50.0, noise_pa: 1.2 }
+        Self {
+            rate_hz: 50.0,
+            noise_pa: 1.2,
+        }
     }
 }
 

@@ -12,17 +12,29 @@ fn bad(field: &str, message: impl Into<String>) -> Check {
 }
 
 fn finite(field: &str, v: f64) -> Check {
-    if v.is_finite() { Ok(()) } else { bad(field, format!("must be finite (got {v})")) }
+    if v.is_finite() {
+        Ok(())
+    } else {
+        bad(field, format!("must be finite (got {v})"))
+    }
 }
 
 fn positive(field: &str, v: f64) -> Check {
     finite(field, v)?;
-    if v > 0.0 { Ok(()) } else { bad(field, format!("must be > 0 (got {v})")) }
+    if v > 0.0 {
+        Ok(())
+    } else {
+        bad(field, format!("must be > 0 (got {v})"))
+    }
 }
 
 fn non_negative(field: &str, v: f64) -> Check {
     finite(field, v)?;
-    if v >= 0.0 { Ok(()) } else { bad(field, format!("must be ≥ 0 (got {v})")) }
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        bad(field, format!("must be ≥ 0 (got {v})"))
+    }
 }
 
 fn finite3(field: &str, v: &[f64; 3]) -> Check {
@@ -47,9 +59,15 @@ pub(super) fn airframe(a: &Airframe) -> Check {
     positive("ground.normal_frequency_hz", g.normal_frequency_hz)?;
     non_negative("ground.normal_damping_ratio", g.normal_damping_ratio)?;
     positive("ground.tangential_frequency_hz", g.tangential_frequency_hz)?;
-    non_negative("ground.tangential_damping_ratio", g.tangential_damping_ratio)?;
+    non_negative(
+        "ground.tangential_damping_ratio",
+        g.tangential_damping_ratio,
+    )?;
     non_negative("ground.friction_coefficient", g.friction_coefficient)?;
-    non_negative("ground.rolling_resistance_arm_m", g.rolling_resistance_arm_m)?;
+    non_negative(
+        "ground.rolling_resistance_arm_m",
+        g.rolling_resistance_arm_m,
+    )?;
     environment(a)?;
     positive("physics.rate_hz", a.physics.rate_hz)?;
     sensors(a)
@@ -66,15 +84,24 @@ fn body(a: &Airframe) -> Check {
     let [ixy, ixz, iyz] = b.inertia_products_kg_m2;
     let j = Matrix3::new(ixx, -ixy, -ixz, -ixy, iyy, -iyz, -ixz, -iyz, izz);
     if j.cholesky().is_none() {
-        return bad("body.inertia_products_kg_m2", "make the inertia tensor not positive definite");
+        return bad(
+            "body.inertia_products_kg_m2",
+            "make the inertia tensor not positive definite",
+        );
     }
     positive("body.cage_radius_m", b.cage_radius_m)?;
-    finite3("body.cog_offset_at_zero_shaft_frd_m", &b.cog_offset_at_zero_shaft_frd_m)?;
+    finite3(
+        "body.cog_offset_at_zero_shaft_frd_m",
+        &b.cog_offset_at_zero_shaft_frd_m,
+    )?;
     let motors = 6.0 * a.rotors.motor_mass_kg;
     if motors >= b.mass_kg {
         return bad(
             "rotors.motor_mass_kg",
-            format!("six motors ({motors} kg) must weigh less than body.mass_kg ({})", b.mass_kg),
+            format!(
+                "six motors ({motors} kg) must weigh less than body.mass_kg ({})",
+                b.mass_kg
+            ),
         );
     }
     Ok(())
@@ -92,7 +119,10 @@ fn rotors(a: &Airframe) -> Check {
         && r.quadratic_a_n_per_rpm2 == 0.0
         && r.quadratic_b_n_per_rpm == 0.0
     {
-        return bad("rotors.quadratic_a_n_per_rpm2", "and quadratic_b are both 0 (no thrust)");
+        return bad(
+            "rotors.quadratic_a_n_per_rpm2",
+            "and quadratic_b are both 0 (no thrust)",
+        );
     }
     positive("rotors.time_constant_up_s", r.time_constant_up_s)?;
     positive("rotors.time_constant_down_s", r.time_constant_down_s)?;
@@ -108,20 +138,32 @@ fn table(a: &Airframe) -> Check {
         return bad("thrust_table.rpm", "needs at least 2 points");
     }
     if t.force_g.len() != t.rpm.len() {
-        return bad("thrust_table.force_g", "must have as many entries as thrust_table.rpm");
+        return bad(
+            "thrust_table.force_g",
+            "must have as many entries as thrust_table.rpm",
+        );
     }
     if !t.duty_pct.is_empty() && t.duty_pct.len() != t.rpm.len() {
-        return bad("thrust_table.duty_pct", "must be empty or as long as thrust_table.rpm");
+        return bad(
+            "thrust_table.duty_pct",
+            "must be empty or as long as thrust_table.rpm",
+        );
     }
     for (k, (rpm, f)) in t.rpm.iter().zip(&t.force_g).enumerate() {
         non_negative(&format!("thrust_table.rpm[{k}]"), *rpm)?;
         non_negative(&format!("thrust_table.force_g[{k}]"), *f)?;
         if k > 0 {
             if *rpm <= t.rpm[k - 1] {
-                return bad(&format!("thrust_table.rpm[{k}]"), "must be strictly increasing");
+                return bad(
+                    &format!("thrust_table.rpm[{k}]"),
+                    "must be strictly increasing",
+                );
             }
             if *f < t.force_g[k - 1] {
-                return bad(&format!("thrust_table.force_g[{k}]"), "must be non-decreasing");
+                return bad(
+                    &format!("thrust_table.force_g[{k}]"),
+                    "must be non-decreasing",
+                );
             }
         }
     }
@@ -137,7 +179,10 @@ fn environment(a: &Airframe) -> Check {
     non_negative("environment.air_density_kg_m3", e.air_density_kg_m3)?;
     finite("environment.home_lat_deg", e.home_lat_deg)?;
     if e.home_lat_deg.abs() > 89.0 {
-        return bad("environment.home_lat_deg", "must be within ±89° (flat-earth projection)");
+        return bad(
+            "environment.home_lat_deg",
+            "must be within ±89° (flat-earth projection)",
+        );
     }
     finite("environment.home_lon_deg", e.home_lon_deg)?;
     if e.home_lon_deg.abs() > 180.0 {
@@ -146,17 +191,29 @@ fn environment(a: &Airframe) -> Check {
     finite("environment.home_alt_m", e.home_alt_m)?;
     finite3("environment.mag_field_ned_gauss", &e.mag_field_ned_gauss)?;
     positive("environment.sea_level_pressure_pa", e.sea_level_pressure_pa)?;
-    finite("environment.sea_level_temperature_c", e.sea_level_temperature_c)?;
+    finite(
+        "environment.sea_level_temperature_c",
+        e.sea_level_temperature_c,
+    )?;
     if e.sea_level_temperature_c <= -273.15 {
-        return bad("environment.sea_level_temperature_c", "must be above absolute zero");
+        return bad(
+            "environment.sea_level_temperature_c",
+            "must be above absolute zero",
+        );
     }
     Ok(())
 }
 
 fn sensors(a: &Airframe) -> Check {
     let i = &a.sensors.imu;
-    non_negative("sensors.imu.gyro_noise_density_rad_s_rthz", i.gyro_noise_density_rad_s_rthz)?;
-    non_negative("sensors.imu.accel_noise_density_m_s2_rthz", i.accel_noise_density_m_s2_rthz)?;
+    non_negative(
+        "sensors.imu.gyro_noise_density_rad_s_rthz",
+        i.gyro_noise_density_rad_s_rthz,
+    )?;
+    non_negative(
+        "sensors.imu.accel_noise_density_m_s2_rthz",
+        i.accel_noise_density_m_s2_rthz,
+    )?;
     non_negative(
         "sensors.imu.gyro_bias_random_walk_rad_s2_rthz",
         i.gyro_bias_random_walk_rad_s2_rthz,
@@ -165,8 +222,14 @@ fn sensors(a: &Airframe) -> Check {
         "sensors.imu.accel_bias_random_walk_m_s3_rthz",
         i.accel_bias_random_walk_m_s3_rthz,
     )?;
-    non_negative("sensors.imu.gyro_bias_initial_rad_s", i.gyro_bias_initial_rad_s)?;
-    non_negative("sensors.imu.accel_bias_initial_m_s2", i.accel_bias_initial_m_s2)?;
+    non_negative(
+        "sensors.imu.gyro_bias_initial_rad_s",
+        i.gyro_bias_initial_rad_s,
+    )?;
+    non_negative(
+        "sensors.imu.accel_bias_initial_m_s2",
+        i.accel_bias_initial_m_s2,
+    )?;
     non_negative(
         "sensors.imu.gyro_vibration_density_rad_s_rthz",
         i.gyro_vibration_density_rad_s_rthz,
@@ -191,8 +254,14 @@ fn sensors(a: &Airframe) -> Check {
     positive("sensors.mocap.rate_hz", s.mocap.rate_hz)?;
     non_negative("sensors.mocap.latency_s", s.mocap.latency_s)?;
     if s.mocap.latency_s * s.mocap.rate_hz > 30.0 {
-        return bad("sensors.mocap.latency_s", "must be at most 30 measurement periods");
+        return bad(
+            "sensors.mocap.latency_s",
+            "must be at most 30 measurement periods",
+        );
     }
     non_negative("sensors.mocap.position_noise_m", s.mocap.position_noise_m)?;
-    non_negative("sensors.mocap.attitude_noise_rad", s.mocap.attitude_noise_rad)
+    non_negative(
+        "sensors.mocap.attitude_noise_rad",
+        s.mocap.attitude_noise_rad,
+    )
 }

@@ -100,7 +100,11 @@ mod tests {
 
     #[test]
     fn delivers_after_latency_with_measurement_time() {
-        let cfg = MocapConfig { position_noise_m: 0.0, attitude_noise_rad: 0.0, ..Default::default() };
+        let cfg = MocapConfig {
+            position_noise_m: 0.0,
+            attitude_noise_rad: 0.0,
+            ..Default::default()
+        };
         let mut m = Mocap::new(&cfg);
         let mut rng = SmallRng::seed_from_u64(1);
         let mut kin = VehicleState::at_rest(Vector3::zeros());
@@ -110,16 +114,24 @@ mod tests {
             if m.due(t) {
                 m.measure(t, &kin, &mut rng);
             }
-            if t % 4000 == 0 {
-                if let Some(r) = m.deliver(t) {
-                    assert!(r.measured_time_us + 10_000 <= t);
-                    assert!((r.p_ned.x - r.measured_time_us as f64 * 1e-6).abs() < 1e-12);
-                    got.push((t, r.measured_time_us));
-                }
+            if t.is_multiple_of(4000)
+                && let Some(r) = m.deliver(t)
+            {
+                assert!(r.measured_time_us + 10_000 <= t);
+                assert!((r.p_ned.x - r.measured_time_us as f64 * 1e-6).abs() < 1e-12);
+                got.push((t, r.measured_time_us));
             }
         }
         // Measured at 0, 10, 20, 30, 40 ms; each delivered at the first 4 ms tick ≥ +10 ms.
-        assert_eq!(got, vec![(12_000, 0), (20_000, 10_000), (32_000, 20_000), (40_000, 30_000)]);
+        assert_eq!(
+            got,
+            vec![
+                (12_000, 0),
+                (20_000, 10_000),
+                (32_000, 20_000),
+                (40_000, 30_000)
+            ]
+        );
         assert_eq!(m.pending(), 2);
     }
 }

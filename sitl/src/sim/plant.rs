@@ -109,7 +109,11 @@ impl Plant {
     /// compression (or at the origin without ground), in equilibrium (no settling transient).
     pub fn reset(&mut self) {
         let g = &self.body.ground;
-        let z = if g.enabled { g.rest_z_m(self.weight_n()) } else { 0.0 };
+        let z = if g.enabled {
+            g.rest_z_m(self.weight_n())
+        } else {
+            0.0
+        };
         self.rotors = RotorState::default();
         self.servos = ServoState::default();
         self.rotor_failed = [false; ROTORS];
@@ -124,7 +128,9 @@ impl Plant {
         self.on_ground = self.body.ground.touching(&kin.p_ned);
         // Outputs as if at rest in this state, so an IMU sample before any step is sensible.
         let support = if self.on_ground { self.weight_n() } else { 0.0 };
-        let g_frd = kin.q_ned_frd.inverse_transform_vector(&Vector3::new(0.0, 0.0, -support));
+        let g_frd = kin
+            .q_ned_frd
+            .inverse_transform_vector(&Vector3::new(0.0, 0.0, -support));
         self.last = StepOutputs {
             specific_force_frd: g_frd / self.body.mass_kg,
             omega_frd: kin.omega_frd,
@@ -137,11 +143,19 @@ impl Plant {
     pub fn set_actuators(&mut self, rpm: &[f64; ROTORS], shaft_rad: &[f64; ROTORS]) {
         let travel = self.servo_dyn.travel_rad();
         for i in 0..ROTORS {
-            let r = if rpm[i].is_finite() { rpm[i].clamp(0.0, self.curve.max_rpm()) } else { 0.0 };
+            let r = if rpm[i].is_finite() {
+                rpm[i].clamp(0.0, self.curve.max_rpm())
+            } else {
+                0.0
+            };
             self.rotors.rpm[i] = r;
             self.rotors.thrust_n[i] = self.curve.thrust_n(r);
             self.rotors.rpm_dot[i] = 0.0;
-            let d = if shaft_rad[i].is_finite() { shaft_rad[i].clamp(-travel, travel) } else { 0.0 };
+            let d = if shaft_rad[i].is_finite() {
+                shaft_rad[i].clamp(-travel, travel)
+            } else {
+                0.0
+            };
             self.servos.angle_rad[i] = d;
             self.servos.rate_rad_s[i] = 0.0;
         }
@@ -160,7 +174,12 @@ impl Plant {
     /// Mean squared rotor-speed fraction (vibration level).
     pub fn vibration_level(&self) -> f64 {
         let inv = 1.0 / self.curve.max_rpm();
-        self.rotors.rpm.iter().map(|r| (r * inv) * (r * inv)).sum::<f64>() / ROTORS as f64
+        self.rotors
+            .rpm
+            .iter()
+            .map(|r| (r * inv) * (r * inv))
+            .sum::<f64>()
+            / ROTORS as f64
     }
 
     /// One physics step towards the commanded rotor speeds [RPM] and shaft angles [rad].
@@ -207,7 +226,11 @@ impl Plant {
         };
         self.last = rk4_step(&self.body, &inputs, &mut self.state, self.dt_s);
         let ground = self.body.ground;
-        ground.project(&mut self.state.contact, &self.state.kin.p_ned, self.last.normal_n);
+        ground.project(
+            &mut self.state.contact,
+            &self.state.kin.p_ned,
+            self.last.normal_n,
+        );
         self.on_ground = ground.touching(&self.state.kin.p_ned);
     }
 }
