@@ -1,0 +1,593 @@
+//! The protocol core: pure, synchronous MAVLink logic for all links, driven by the vehicle
+//! loop's clock. No sockets: frames in, an [`Outbox`] out. [`super::GcsServer`] wraps it with
+//! UDP; tests drive it directly with a fake clock and [`super::FakeVehicle`].
+
+use std::collections::VecDeque;
+
+use mavlink_ext::airball::{FILE_TRANSFER_PROTOCOL_DATA, MavMessage, TIMESYNC_DATA};
+
+use super::outbox::{Dest, LinkId, Outbox};
+use super::setpoint::{
+    self, OffboardSetpoint, OffboardStats, PositionTargetMsg, Refusal, SetpointLimits,
+};
+use super::streams::{LinkKind, StreamTable};
+use super::telemetry::{self, TelemetryContext};
+use super::vehicle::{Px4Mode, Severity, SystemStatus, VehicleApi, VehicleSnapshot};
+use super::wire::{FrameError, Reader, RxFrame};
+use crate::link::geo::GeoPoint;
+use crate::mission::{MissionConfig, MissionItem, MissionProtocol, MissionType};
+use crate::params::{ParamPersistence, ParamProtocol, ParamStore, ParamStreamConfig, param_name};
+
+/// Protocol settings (Copy; vehicle time).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoreConfig {
+    /// Own system id (1 + instance in SITL).
+    pub system_id: u8,
+    /// Own component id (1, MAV_COMP_ID_AUTOPILOT1: QGC and MAVSDK require it).
+    pub component_id: u8,
+    /// Setpoint plausibility limits.
+    pub limits: SetpointLimits,
+    /// Mission protocol timings.
+    pub mission: MissionConfig,
+    /// Parameter list pacing.
+    pub param_stream: ParamStreamConfig,
+    /// Identical commands from the same sender within this window are retries [µs] (1 s).
+    pub dedupe_window_us: u64,
+    /// Minimum time between two STATUSTEXTs for the same setpoint refusal reason [µs] (5 s),
+    /// so a 20 Hz stream of bad setpoints does not flood the operator.
+    pub refusal_text_holdoff_us: u64,
+}
+
+impl Default for CoreConfig {
+    fn default() -> Self {
+        Self {
+            system_id: 1,
+            component_id: 1,
+            limits: SetpointLimits::default(),
+            mission: MissionConfig::default(),
+            param_stream: ParamStreamConfig::default(),
+            dedupe_window_us: 1_000_000,
+            refusal_text_holdoff_us: 5_000_000,
+        }
+    }
+}
+
+/// Receive-side counters of one link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RxStats {
+    /// Frames that passed the CRC check.
+    pub frames: u64,
+    /// Frames with a bad checksum.
+    pub bad_crc: u64,
+    /// Bytes that were not a frame (garbage, truncated, unknown incompatibility flags).
+    pub malformed: u64,
+    /// Frames with a message id the dialect does not know.
+    pub unknown_msg: u64,
+    /// Known message ids the dialect could not decode (an enum value it lacks).
+    pub bad_enum: u64,
+    /// Signed frames (signing unsupported; dropped as the spec requires).
+    pub signed_dropped: u64,
+    /// Messages addressed to another system/component, or our own echo.
+    pub not_for_us: u64,
+    /// Well-formed messages this vehicle does not act on.
+    pub ignored: u64,
+}
+
+/// Command counters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CommandStats {
+    /// COMMAND_LONG/COMMAND_INT/SET_MODE handled.
+    pub received: u64,
+    /// Answered UNSUPPORTED.
+    pub unsupported: u64,
+    /// Retries answered from the cache.
+    pub duplicates: u64,
+}
+
+/// Per-link protocol state.
+#[derive(Debug, Clone)]
+pub struct LinkState {
+    /// Rate profile.
+    pub kind: LinkKind,
+    /// Telemetry streams.
+    pub streams: StreamTable,
+    /// Receive counters.
+    pub rx: RxStats,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct CachedAck {
+    pub(super) key: (u8, u8, u16, [u64; 7]),
+    pub(super) at_us: u64,
+    pub(super) result: u8,
+}
+
+/// The MAVLink protocol logic of the vehicle.
+#[derive(Debug)]
+pub struct GcsCore {
+    pub(super) cfg: CoreConfig,
+    pub(super) links: Vec<LinkState>,
+    pub(super) params: ParamProtocol,
+    pub(super) mission: MissionProtocol,
+    pub(super) out: Outbox,
+    pub(super) offboard: OffboardStats,
+    pub(super) commands: CommandStats,
+    pub(super) cmd_cache: VecDeque<CachedAck>,
+    pub(super) snap: VehicleSnapshot,
+    /// A command reached the vehicle: re-read the snapshot before the heartbeat check.
+    pub(super) vehicle_touched: bool,
+    last_hb: Option<(bool, Px4Mode, SystemStatus)>,
+    last_reached: u32,
+    refusal_text_at: [Option<u64>; Refusal::COUNT],
+    due: Vec<u32>,
+}
+
+impl GcsCore {
+    /// A core serving one link per entry of `kinds` (index = [`LinkId`]).
+    pub fn new(
+        cfg: CoreConfig,
+        kinds: &[LinkKind],
+        params: ParamStore,
+        persistence: ParamPersistence,
+    ) -> Self {
+        Self {
+            cfg,
+            links: kinds
+                .iter()
+                .map(|&kind| LinkState {
+                    kind,
+                    streams: StreamTable::new(kind),
+                    rx: RxStats::default(),
+                })
+                .collect(),
+            params: ParamProtocol::new(params, persistence, cfg.param_stream),
+            mission: MissionProtocol::new(cfg.mission),
+            out: Outbox::default(),
+            offboard: OffboardStats::default(),
+            commands: CommandStats::default(),
+            cmd_cache: VecDeque::new(),
+            snap: VehicleSnapshot::initial(GeoPoint::FLORIDA_TECH),
+            vehicle_touched: false,
+            last_hb: None,
+            last_reached: 0,
+            refusal_text_at: [None; Refusal::COUNT],
+            due: Vec::new(),
+        }
+    }
+
+    /// Settings.
+    pub fn config(&self) -> &CoreConfig {
+        &self.cfg
+    }
+
+    /// Parameter values.
+    pub fn params(&self) -> &ParamStore {
+        self.params.store()
+    }
+
+    /// The parameter protocol (stats, persistence).
+    pub fn param_protocol(&self) -> &ParamProtocol {
+        &self.params
+    }
+
+    /// The mission protocol (stored plans, stats).
+    pub fn mission(&self) -> &MissionProtocol {
+        &self.mission
+    }
+
+    /// Stored mission (type 0).
+    pub fn mission_items(&self) -> &[MissionItem] {
+        self.mission.items(MissionType::Mission)
+    }
+
+    /// Setpoint counters.
+    pub fn offboard_stats(&self) -> OffboardStats {
+        self.offboard
+    }
+
+    /// Command counters.
+    pub fn command_stats(&self) -> CommandStats {
+        self.commands
+    }
+
+    /// Link state (streams, receive counters).
+    pub fn link(&self, link: LinkId) -> Option<&LinkState> {
+        self.links.get(link)
+    }
+
+    /// Number of links.
+    pub fn link_count(&self) -> usize {
+        self.links.len()
+    }
+
+    /// Messages waiting to be sent.
+    pub fn outbox(&mut self) -> &mut Outbox {
+        &mut self.out
+    }
+
+    /// Start a poll: read the vehicle state the handlers will use.
+    pub fn begin(&mut self, vehicle: &dyn VehicleApi) {
+        self.snap = vehicle.snapshot();
+        self.vehicle_touched = false;
+    }
+
+    /// Count a framing error on `link`.
+    pub fn frame_error(&mut self, link: LinkId, e: FrameError) {
+        let Some(l) = self.links.get_mut(link) else {
+            return;
+        };
+        match e {
+            FrameError::BadCrc => l.rx.bad_crc += 1,
+            FrameError::Malformed => l.rx.malformed += 1,
+            FrameError::UnknownMessage(_) => l.rx.unknown_msg += 1,
+            FrameError::Signed => l.rx.signed_dropped += 1,
+        }
+    }
+
+    pub(super) fn for_us(&self, target_system: u8, target_component: u8) -> bool {
+        (target_system == 0 || target_system == self.cfg.system_id)
+            && (target_component == 0 || target_component == self.cfg.component_id)
+    }
+
+    fn not_for_us(&mut self, link: LinkId) {
+        if let Some(l) = self.links.get_mut(link) {
+            l.rx.not_for_us += 1;
+        }
+    }
+
+    fn ignored(&mut self, link: LinkId) {
+        if let Some(l) = self.links.get_mut(link) {
+            l.rx.ignored += 1;
+        }
+    }
+
+    fn bad_enum(&mut self, link: LinkId) {
+        if let Some(l) = self.links.get_mut(link) {
+            l.rx.bad_enum += 1;
+        }
+    }
+
+    /// Handle one received frame from `link`.
+    pub fn handle_frame(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        f: &RxFrame,
+        vehicle: &mut dyn VehicleApi,
+    ) {
+        if link >= self.links.len() {
+            return;
+        }
+        self.links[link].rx.frames += 1;
+        // Most handlers can change vehicle state; re-read the snapshot before telemetry.
+        self.vehicle_touched = true;
+        if f.sys_id == self.cfg.system_id && f.comp_id == self.cfg.component_id {
+            // Our own traffic looped back (PX4 ignores only sys *and* comp equal, §1.3).
+            self.not_for_us(link);
+            return;
+        }
+        let src = (f.sys_id, f.comp_id);
+        let r = Reader(&f.payload);
+        match f.msg_id {
+            0 => {
+                // HEARTBEAT, by hand: a GCS may report a MAV_TYPE newer than the dialect.
+                if r.u8(4) == 6 {
+                    vehicle.gcs_heartbeat(now_us);
+                }
+            }
+            4 => self.handle_ping(link, f),
+            11 => {
+                // SET_MODE (QGC's PX4 plugin): custom_mode u32, target_system, base_mode.
+                if r.u8(4) == 0 || r.u8(4) == self.cfg.system_id {
+                    self.handle_set_mode_msg(now_us, link, src, r.u8(5), r.u32(0), vehicle);
+                } else {
+                    self.not_for_us(link);
+                }
+            }
+            20 => {
+                let (index, ts, tc) = (r.i16(0), r.u8(2), r.u8(3));
+                if !self.for_us(ts, tc) {
+                    return self.not_for_us(link);
+                }
+                let mut id = [0u8; 16];
+                id.copy_from_slice(&f.payload[4..20]);
+                self.params
+                    .request_read(link, index, &param_name(&id), &mut self.out);
+            }
+            21 => {
+                if !self.for_us(r.u8(0), r.u8(1)) {
+                    return self.not_for_us(link);
+                }
+                self.params.request_list(now_us, link, &mut self.out);
+            }
+            23 => {
+                // PARAM_SET by hand: pymavlink and others send param_type values the dialect
+                // enum may not hold (0), and they must still get an answer.
+                if !self.for_us(r.u8(4), r.u8(5)) {
+                    return self.not_for_us(link);
+                }
+                let mut id = [0u8; 16];
+                id.copy_from_slice(&f.payload[6..22]);
+                let name = param_name(&id);
+                self.params
+                    .set(link, &name, r.f32(0), r.u8(22), vehicle, &mut self.out);
+            }
+            39 | 73 => {
+                let msg = if f.msg_id == 73 {
+                    MissionItem::decode_int(f)
+                } else {
+                    MissionItem::decode_float(f)
+                };
+                if !self.for_us(msg.target_system, msg.target_component) {
+                    return self.not_for_us(link);
+                }
+                let origin = self.snap.origin;
+                self.mission.item(
+                    now_us,
+                    src,
+                    &msg,
+                    f.msg_id == 73,
+                    &origin,
+                    vehicle,
+                    &mut self.out,
+                );
+            }
+            40 | 51 => {
+                if !self.for_us(r.u8(2), r.u8(3)) {
+                    return self.not_for_us(link);
+                }
+                self.mission.request_item(
+                    link,
+                    src,
+                    r.u16(0),
+                    r.u8(4),
+                    f.msg_id == 51,
+                    &mut self.out,
+                );
+            }
+            41 => {
+                if !self.for_us(r.u8(2), r.u8(3)) {
+                    return self.not_for_us(link);
+                }
+                self.mission
+                    .set_current(link, r.u16(0), vehicle, &mut self.out);
+            }
+            43 | 45 => {
+                if !self.for_us(r.u8(0), r.u8(1)) {
+                    return self.not_for_us(link);
+                }
+                if f.msg_id == 43 {
+                    self.mission.request_list(link, src, r.u8(2), &mut self.out);
+                } else {
+                    self.mission
+                        .clear_all(link, src, r.u8(2), vehicle, &mut self.out);
+                }
+            }
+            44 => {
+                if !self.for_us(r.u8(2), r.u8(3)) {
+                    return self.not_for_us(link);
+                }
+                self.mission
+                    .count(now_us, link, src, r.u16(0), r.u8(4), vehicle, &mut self.out);
+            }
+            47 => {
+                if self.for_us(r.u8(0), r.u8(1)) {
+                    self.mission.client_ack(src, r.u8(2));
+                }
+            }
+            75 | 76 => self.handle_command_frame(now_us, link, f, vehicle),
+            82 => match f.decode() {
+                Ok(MavMessage::SET_ATTITUDE_TARGET(m)) => {
+                    if !self.for_us(m.target_system, m.target_component) {
+                        self.offboard.not_for_us += 1;
+                        return;
+                    }
+                    let sp = setpoint::attitude_from_msg(&m, &self.cfg.limits)
+                        .map(OffboardSetpoint::Attitude);
+                    self.deliver(now_us, link, sp, vehicle);
+                }
+                _ => self.bad_enum(link),
+            },
+            84 => {
+                let m = PositionTargetMsg::decode(f);
+                if !self.for_us(m.target_system, m.target_component) {
+                    self.offboard.not_for_us += 1;
+                    return;
+                }
+                let sp = setpoint::trajectory_from_msg(&m, &self.snap.estimate, &self.cfg.limits)
+                    .map(OffboardSetpoint::Trajectory);
+                self.deliver(now_us, link, sp, vehicle);
+            }
+            110 => match f.decode() {
+                Ok(MavMessage::FILE_TRANSFER_PROTOCOL(m)) => self.handle_ftp(link, src, &m),
+                _ => self.bad_enum(link),
+            },
+            111 => match f.decode() {
+                Ok(MavMessage::TIMESYNC(t)) if t.tc1 == 0 => {
+                    // A request: answer with our clock [ns] and the echoed ts1 (MAVSDK timesync).
+                    let reply = TIMESYNC_DATA {
+                        tc1: (now_us as i64).saturating_mul(1000),
+                        ts1: t.ts1,
+                        target_system: f.sys_id,
+                        target_component: f.comp_id,
+                    };
+                    self.out
+                        .send(Dest::Link(link), &MavMessage::TIMESYNC(reply));
+                }
+                Ok(_) => self.ignored(link),
+                Err(_) => self.bad_enum(link),
+            },
+            52002 => match f.decode() {
+                Ok(MavMessage::AIRBALL_POSE_SETPOINT(m)) => {
+                    if !self.for_us(m.target_system, m.target_component) {
+                        self.offboard.not_for_us += 1;
+                        return;
+                    }
+                    let sp =
+                        setpoint::pose_from_msg(&m, &self.cfg.limits).map(OffboardSetpoint::Pose);
+                    self.deliver(now_us, link, sp, vehicle);
+                }
+                _ => self.bad_enum(link),
+            },
+            _ => match f.decode() {
+                // REQUEST_DATA_STREAM (PX4 ignores it), GCS telemetry, SETUP_SIGNING, ...
+                Ok(_) => self.ignored(link),
+                Err(_) => self.bad_enum(link),
+            },
+        }
+    }
+
+    /// PING (deprecated in the spec, but MAVSDK pings PX4 every 5 s, §8.3): answer requests
+    /// (target 0/0) to the sender.
+    #[allow(deprecated)]
+    fn handle_ping(&mut self, link: LinkId, f: &RxFrame) {
+        match f.decode() {
+            Ok(MavMessage::PING(p)) if p.target_system == 0 && p.target_component == 0 => {
+                let reply = mavlink_ext::airball::PING_DATA {
+                    time_usec: p.time_usec,
+                    seq: p.seq,
+                    target_system: f.sys_id,
+                    target_component: f.comp_id,
+                };
+                self.out.send(Dest::Link(link), &MavMessage::PING(reply));
+            }
+            // A reply to someone's ping: nothing to do.
+            Ok(_) => self.ignored(link),
+            Err(_) => self.bad_enum(link),
+        }
+    }
+
+    fn deliver(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        sp: Result<OffboardSetpoint, Refusal>,
+        vehicle: &mut dyn VehicleApi,
+    ) {
+        match sp {
+            Ok(sp) => {
+                self.offboard.accepted += 1;
+                vehicle.offboard_setpoint(now_us, sp);
+            }
+            Err(r) => {
+                self.offboard.refused[r.index()] += 1;
+                let last = &mut self.refusal_text_at[r.index()];
+                if last.is_none_or(|t| now_us.saturating_sub(t) >= self.cfg.refusal_text_holdoff_us)
+                {
+                    *last = Some(now_us);
+                    self.out
+                        .status_text(Dest::Link(link), Severity::Warning, r.text());
+                }
+            }
+        }
+    }
+
+    /// MAVLink FTP is not implemented: NAK every request at once, so MAVProxy falls back to
+    /// PARAM_REQUEST_LIST after ~1 s instead of retrying for ~11 s (clients.md §4(c)).
+    fn handle_ftp(&mut self, link: LinkId, src: (u8, u8), m: &FILE_TRANSFER_PROTOCOL_DATA) {
+        if !(m.target_system == 0 || m.target_system == self.cfg.system_id) {
+            return self.not_for_us(link);
+        }
+        const ACK: u8 = 128;
+        const NAK: u8 = 129;
+        const ERR_FAIL: u8 = 1;
+        const ERR_FILE_NOT_FOUND: u8 = 10;
+        let req = m.payload;
+        let opcode = req[3];
+        let mut p = [0u8; 251];
+        let seq = u16::from_le_bytes([req[0], req[1]]).wrapping_add(1);
+        p[0..2].copy_from_slice(&seq.to_le_bytes());
+        p[2] = req[2];
+        p[5] = opcode;
+        match opcode {
+            // TerminateSession, ResetSessions: nothing open, so success.
+            1 | 2 => p[3] = ACK,
+            // ListDirectory, OpenFileRO, OpenFileWO, CalcFileCRC32: no file system here.
+            3 | 4 | 11 | 14 => {
+                p[3] = NAK;
+                p[4] = 1;
+                p[12] = ERR_FILE_NOT_FOUND;
+            }
+            _ => {
+                p[3] = NAK;
+                p[4] = 1;
+                p[12] = ERR_FAIL;
+            }
+        }
+        let reply = FILE_TRANSFER_PROTOCOL_DATA {
+            target_network: 0,
+            target_system: src.0,
+            target_component: src.1,
+            payload: p,
+        };
+        self.out
+            .send(Dest::Link(link), &MavMessage::FILE_TRANSFER_PROTOCOL(reply));
+    }
+
+    /// Finish a poll: operator texts, HEARTBEAT on any arming/mode/status change, due
+    /// telemetry, parameter streams, mission retries and MISSION_ITEM_REACHED.
+    pub fn finish(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
+        if self.vehicle_touched {
+            self.snap = vehicle.snapshot();
+            self.vehicle_touched = false;
+        }
+        while let Some(t) = vehicle.next_status_text() {
+            self.out.status_text(Dest::All, t.severity, &t.text);
+        }
+        let hb_state = (self.snap.armed, self.snap.mode, self.snap.status);
+        if self.last_hb.is_some_and(|s| s != hb_state) {
+            // QGC's PX4 plugin and MAVSDK learn mode/arming only from the heartbeat (§2).
+            self.out.send(Dest::All, &telemetry::heartbeat(&self.snap));
+        }
+        self.last_hb = Some(hb_state);
+        if self.snap.mission.reached_count != self.last_reached {
+            if let Some(seq) = self.snap.mission.reached_seq {
+                self.out.send(
+                    Dest::All,
+                    &MavMessage::MISSION_ITEM_REACHED(
+                        mavlink_ext::airball::MISSION_ITEM_REACHED_DATA { seq },
+                    ),
+                );
+            }
+            self.last_reached = self.snap.mission.reached_count;
+        }
+        let mission_current_now = self.mission.take_current_due();
+        let ctx = TelemetryContext {
+            snap: &self.snap,
+            params: self.params.store(),
+            system_id: self.cfg.system_id,
+            mission_count: self.mission.items(MissionType::Mission).len() as u16,
+            plan_ids: [MissionType::Mission, MissionType::Fence, MissionType::Rally]
+                .map(|t| self.mission.plan_id(t)),
+        };
+        if mission_current_now
+            && let Some(m) = telemetry::build(super::streams::id::MISSION_CURRENT, &ctx)
+        {
+            self.out.send(Dest::All, &m);
+        }
+        for (i, l) in self.links.iter_mut().enumerate() {
+            l.streams.take_due(now_us, &mut self.due);
+            for &id in &self.due {
+                if let Some(m) = telemetry::build(id, &ctx) {
+                    self.out.send(Dest::Link(i), &m);
+                }
+            }
+        }
+        self.params.tick(now_us, &mut self.out);
+        self.mission.tick(now_us, &mut self.out);
+    }
+
+    /// One whole poll without sockets: `begin`, every `(link, frame)`, `finish` (tests).
+    pub fn step(
+        &mut self,
+        now_us: u64,
+        frames: &[(LinkId, RxFrame)],
+        vehicle: &mut dyn VehicleApi,
+    ) {
+        self.begin(vehicle);
+        for (link, f) in frames {
+            self.handle_frame(now_us, *link, f, vehicle);
+        }
+        self.finish(now_us, vehicle);
+    }
+}

@@ -1,0 +1,172 @@
+//! [`GcsServer`]: the UDP links around the protocol core, polled by the vehicle loop.
+
+use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
+
+use super::core::{CoreConfig, GcsCore};
+use super::outbox::LinkId;
+use super::streams::LinkKind;
+use super::udp::{TxStats, UdpEndpoint, UdpLink};
+use super::vehicle::VehicleApi;
+use super::wire::parse_datagram;
+use crate::params::{ParamPersistence, ParamStore};
+
+/// Link configuration (Copy).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkConfig {
+    /// Protocol settings (system id, limits, timings).
+    pub core: CoreConfig,
+    /// GCS link (PX4 "normal" rates with SITL overrides); `None` = off.
+    pub gcs: Option<UdpEndpoint>,
+    /// API/offboard link (PX4 "onboard" rates); `None` = off.
+    pub api: Option<UdpEndpoint>,
+    /// Drop a learned peer after this much silence [µs, vehicle time] (10 s).
+    pub peer_timeout_us: u64,
+}
+
+fn local(port: u16) -> SocketAddr {
+    SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::LOCALHOST, port))
+}
+
+impl LinkConfig {
+    /// PX4 SITL conventions for instance `i` (mavlink_compat.md §1.1): system id 1 + i; GCS
+    /// link 127.0.0.1:18570+i → 127.0.0.1:14550; API link 127.0.0.1:14580+i → 127.0.0.1:14540+i.
+    /// (PX4 maps instances above 9 to 14549; Air-Ball keeps 14540+i so instances stay apart.)
+    pub fn px4_sitl(instance: u16) -> Self {
+        Self {
+            core: CoreConfig {
+                system_id: (1 + instance).min(250) as u8,
+                ..CoreConfig::default()
+            },
+            gcs: Some(UdpEndpoint {
+                bind: local(18570 + instance),
+                remote: local(14550),
+            }),
+            api: Some(UdpEndpoint {
+                bind: local(14580 + instance),
+                remote: local(14540 + instance),
+            }),
+            peer_timeout_us: 10_000_000,
+        }
+    }
+}
+
+/// Why the server could not start.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot bind MAVLink {link} link to {addr}: {source}")]
+pub struct BindError {
+    /// "GCS" or "API".
+    pub link: &'static str,
+    /// The address.
+    pub addr: SocketAddr,
+    /// The OS error.
+    pub source: std::io::Error,
+}
+
+/// The vehicle's MAVLink server: sockets plus [`GcsCore`].
+#[derive(Debug)]
+pub struct GcsServer {
+    cfg: LinkConfig,
+    core: GcsCore,
+    links: Vec<UdpLink>,
+}
+
+impl GcsServer {
+    /// Bind the configured links. Link ids: the GCS link is 0 when configured, the API link
+    /// follows. Parameters are served from `params` and saved through `persistence`.
+    pub fn new(
+        cfg: LinkConfig,
+        params: ParamStore,
+        persistence: ParamPersistence,
+    ) -> Result<Self, BindError> {
+        let mut links = Vec::new();
+        let mut kinds = Vec::new();
+        for (ep, kind, name) in [
+            (cfg.gcs, LinkKind::Gcs, "GCS"),
+            (cfg.api, LinkKind::Onboard, "API"),
+        ] {
+            let Some(ep) = ep else { continue };
+            links.push(UdpLink::bind(ep).map_err(|source| BindError {
+                link: name,
+                addr: ep.bind,
+                source,
+            })?);
+            kinds.push(kind);
+        }
+        Ok(Self {
+            cfg,
+            core: GcsCore::new(cfg.core, &kinds, params, persistence),
+            links,
+        })
+    }
+
+    /// One poll at vehicle time `now_us`: drain every socket, handle each frame, then send the
+    /// replies and the telemetry that is due.
+    pub fn poll(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
+        self.core.begin(vehicle);
+        let core = &mut self.core;
+        for (i, link) in self.links.iter_mut().enumerate() {
+            link.receive(now_us, |dgram| {
+                let mut any = false;
+                parse_datagram(dgram, |r| match r {
+                    Ok(f) => {
+                        any = true;
+                        core.handle_frame(now_us, i, &f, vehicle);
+                    }
+                    Err(e) => core.frame_error(i, e),
+                });
+                any
+            });
+            link.expire(now_us, self.cfg.peer_timeout_us);
+        }
+        self.core.finish(now_us, vehicle);
+        self.flush();
+    }
+
+    /// Send everything queued in the core's outbox.
+    pub fn flush(&mut self) {
+        let (sys, comp) = (self.cfg.core.system_id, self.cfg.core.component_id);
+        let links = &mut self.links;
+        for out in self.core.outbox().drain() {
+            for (i, link) in links.iter_mut().enumerate() {
+                if out.dest.includes(i) {
+                    link.send(sys, comp, &out.payload);
+                }
+            }
+        }
+    }
+
+    /// The protocol core (parameters, missions, counters).
+    pub fn core(&self) -> &GcsCore {
+        &self.core
+    }
+
+    /// Live parameter values.
+    pub fn params(&self) -> &ParamStore {
+        self.core.params()
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LinkConfig {
+        &self.cfg
+    }
+
+    /// Bound address of a link.
+    pub fn local_addr(&self, link: LinkId) -> Option<SocketAddr> {
+        self.links.get(link).and_then(|l| l.local_addr().ok())
+    }
+
+    /// Default remote of a link.
+    pub fn remote_addr(&self, link: LinkId) -> Option<SocketAddr> {
+        self.links.get(link).map(UdpLink::remote)
+    }
+
+    /// Learned peers of a link.
+    pub fn peers(&self, link: LinkId) -> Vec<SocketAddr> {
+        self.links.get(link).map(UdpLink::peers).unwrap_or_default()
+    }
+
+    /// Transmit counters of a link.
+    pub fn tx_stats(&self, link: LinkId) -> Option<TxStats> {
+        self.links.get(link).map(UdpLink::stats)
+    }
+}

@@ -1,0 +1,166 @@
+//! One UDP link with PX4's SITL behaviour plus a peer table (mavlink_compat.md §1.1).
+//!
+//! The socket binds its local port and sends to a default remote from the start, unsolicited,
+//! because every client listens passively (QGC on 14550, MAVSDK `udpin://:14540`, pymavlink
+//! `udpin:`). Every address that sends a valid frame becomes a peer and gets all traffic too, so
+//! QGC and a script on the same link do not steal each other's stream (PX4 latches to a single
+//! peer). Peers silent for the timeout are dropped; the default remote is always kept.
+//! Non-blocking std sockets: the vehicle loop drains them each poll, so nothing runs when the
+//! loop is wedged (no heartbeat from a dead autopilot, mavlink.io heartbeat docs).
+
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+
+use super::wire::{Payload, encode_v2};
+
+/// Addresses of one UDP link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UdpEndpoint {
+    /// Local address to bind (PX4 SITL: 127.0.0.1:18570+i GCS, 14580+i API).
+    pub bind: SocketAddr,
+    /// Default remote, sent to before and after peers appear (14550 GCS, 14540+i API).
+    pub remote: SocketAddr,
+}
+
+/// Transmit-side counters of one link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TxStats {
+    /// Datagrams sent (one frame each, per destination).
+    pub datagrams: u64,
+    /// Bytes sent.
+    pub bytes: u64,
+    /// Sends that failed (buffer full, unreachable, ...).
+    pub errors: u64,
+    /// Receive errors other than "would block".
+    pub rx_errors: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Peer {
+    addr: SocketAddr,
+    last_seen_us: u64,
+}
+
+/// Largest number of learned peers per link; the oldest is replaced beyond it.
+const MAX_PEERS: usize = 8;
+/// Largest number of datagrams drained per poll (bounds the time a flood can take).
+const MAX_DATAGRAMS_PER_POLL: usize = 512;
+
+/// A bound, non-blocking UDP link.
+#[derive(Debug)]
+pub struct UdpLink {
+    socket: UdpSocket,
+    remote: SocketAddr,
+    peers: Vec<Peer>,
+    seq: u8,
+    frame: Vec<u8>,
+    rx: Vec<u8>,
+    stats: TxStats,
+}
+
+impl UdpLink {
+    /// Bind `ep.bind`, non-blocking.
+    pub fn bind(ep: UdpEndpoint) -> std::io::Result<Self> {
+        let socket = UdpSocket::bind(ep.bind)?;
+        socket.set_nonblocking(true)?;
+        Ok(Self {
+            socket,
+            remote: ep.remote,
+            peers: Vec::new(),
+            seq: 0,
+            frame: Vec::with_capacity(300),
+            rx: vec![0; 65_536],
+            stats: TxStats::default(),
+        })
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// The default remote.
+    pub fn remote(&self) -> SocketAddr {
+        self.remote
+    }
+
+    /// Learned peers (not including the default remote).
+    pub fn peers(&self) -> Vec<SocketAddr> {
+        self.peers.iter().map(|p| p.addr).collect()
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> TxStats {
+        self.stats
+    }
+
+    /// Drain received datagrams. `handle` gets each datagram and returns whether it held at
+    /// least one valid frame; only then is the sender learned as a peer.
+    pub fn receive(&mut self, now_us: u64, mut handle: impl FnMut(&[u8]) -> bool) {
+        for _ in 0..MAX_DATAGRAMS_PER_POLL {
+            match self.socket.recv_from(&mut self.rx) {
+                Ok((n, from)) => {
+                    if handle(&self.rx[..n]) {
+                        self.learn(from, now_us);
+                    }
+                }
+                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                // ICMP port-unreachable from an earlier send shows up here on some systems.
+                Err(e)
+                    if e.kind() == ErrorKind::ConnectionRefused
+                        || e.kind() == ErrorKind::ConnectionReset => {}
+                Err(_) => {
+                    self.stats.rx_errors += 1;
+                    break;
+                }
+            }
+        }
+    }
+
+    fn learn(&mut self, addr: SocketAddr, now_us: u64) {
+        if addr == self.remote {
+            return;
+        }
+        if let Some(p) = self.peers.iter_mut().find(|p| p.addr == addr) {
+            p.last_seen_us = now_us;
+            return;
+        }
+        if self.peers.len() >= MAX_PEERS
+            && let Some(oldest) = self
+                .peers
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, p)| p.last_seen_us)
+                .map(|(i, _)| i)
+        {
+            self.peers.swap_remove(oldest);
+        }
+        self.peers.push(Peer {
+            addr,
+            last_seen_us: now_us,
+        });
+    }
+
+    /// Forget peers silent for `timeout_us`.
+    pub fn expire(&mut self, now_us: u64, timeout_us: u64) {
+        self.peers
+            .retain(|p| now_us.saturating_sub(p.last_seen_us) < timeout_us);
+    }
+
+    /// Frame `payload` as MAVLink 2 with this link's sequence number and send it to the default
+    /// remote and every peer.
+    pub fn send(&mut self, sys_id: u8, comp_id: u8, payload: &Payload) {
+        encode_v2(&mut self.frame, self.seq, sys_id, comp_id, payload);
+        self.seq = self.seq.wrapping_add(1);
+        let dests = std::iter::once(self.remote).chain(self.peers.iter().map(|p| p.addr));
+        for to in dests {
+            match self.socket.send_to(&self.frame, to) {
+                Ok(n) => {
+                    self.stats.datagrams += 1;
+                    self.stats.bytes += n as u64;
+                }
+                Err(_) => self.stats.errors += 1,
+            }
+        }
+    }
+}

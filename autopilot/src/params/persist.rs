@@ -1,0 +1,267 @@
+//! Parameter persistence: a TOML file of the values that differ from their defaults.
+//!
+//! Saving is atomic: the text goes to a temporary file in the same directory, is fsynced, and is
+//! renamed over the old file (then the directory is fsynced), so a crash leaves either the old
+//! or the new file, never a torn one. A file that cannot be parsed is reported and *left alone*:
+//! the store keeps its defaults and later saves are refused until the operator deals with the
+//! file, because silently overwriting it would lose the parameters it holds (DESIGN §8).
+//! Storing only non-default values lets new default values reach existing installations.
+
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use super::registry::ParamKind;
+use super::store::{ParamStore, ParamValue};
+
+/// Errors of the parameter file.
+#[derive(Debug, thiserror::Error)]
+pub enum ParamFileError {
+    /// Reading or writing failed.
+    #[error("parameter file {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or lacks the `[params]` table.
+    #[error("parameter file {path} is corrupt ({reason}); defaults kept, file left untouched")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// Parser message.
+        reason: String,
+    },
+    /// Saving is blocked because the file on disk was corrupt at start.
+    #[error("not saving parameters: {0} was corrupt at start and is kept for inspection")]
+    Blocked(PathBuf),
+}
+
+/// What loading did, entry by entry.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LoadReport {
+    /// Entries applied.
+    pub applied: usize,
+    /// Names not in the registry (ignored).
+    pub unknown: Vec<String>,
+    /// Entries refused (name, reason); the parameter keeps its default.
+    pub rejected: Vec<(String, String)>,
+}
+
+/// The result of opening the parameter file at start.
+#[derive(Debug)]
+pub enum LoadOutcome {
+    /// No path configured.
+    Disabled,
+    /// No file yet: defaults, and the first change creates it.
+    NoFile,
+    /// Loaded.
+    Loaded(LoadReport),
+    /// The file exists but could not be used; defaults are in effect and saves are blocked.
+    Failed(ParamFileError),
+}
+
+/// Read `path` into `store`.
+pub fn load_file(path: &Path, store: &mut ParamStore) -> Result<LoadReport, ParamFileError> {
+    let text = fs::read_to_string(path).map_err(|source| ParamFileError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let corrupt = |reason: String| ParamFileError::Corrupt {
+        path: path.to_owned(),
+        reason,
+    };
+    let table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| corrupt(e.message().to_owned()))?;
+    let params = table
+        .get("params")
+        .and_then(toml::Value::as_table)
+        .ok_or_else(|| corrupt("no [params] table".to_owned()))?;
+    let mut report = LoadReport::default();
+    for (name, value) in params {
+        let Some(index) = store.index_of(name) else {
+            report.unknown.push(name.clone());
+            continue;
+        };
+        let kind = store.def(index).map(|d| d.kind);
+        let v = match (kind, value) {
+            (Some(ParamKind::Int32), toml::Value::Integer(i)) => {
+                i32::try_from(*i).ok().map(ParamValue::Int32)
+            }
+            (Some(ParamKind::Int32), toml::Value::Float(x))
+                if x.fract() == 0.0 && x.abs() <= f64::from(i32::MAX) =>
+            {
+                Some(ParamValue::Int32(*x as i32))
+            }
+            (Some(ParamKind::Float), toml::Value::Float(x)) => Some(ParamValue::Float(*x as f32)),
+            (Some(ParamKind::Float), toml::Value::Integer(i)) => Some(ParamValue::Float(*i as f32)),
+            _ => None,
+        };
+        match v.map(|v| store.set_index(index, v)) {
+            Some(Ok(_)) => report.applied += 1,
+            Some(Err(e)) => report.rejected.push((name.clone(), e.to_string())),
+            None => report
+                .rejected
+                .push((name.clone(), format!("bad value {value}"))),
+        }
+    }
+    Ok(report)
+}
+
+/// The file text for `store` (non-default values only, in wire order).
+pub fn render(store: &ParamStore) -> String {
+    let mut s =
+        String::from("# Air-Ball autopilot parameters: values that differ from the defaults.\n");
+    s.push_str("# Written atomically by the autopilot; edit only while it is stopped.\n[params]\n");
+    for (i, (def, value)) in store.iter().enumerate() {
+        if store.is_default(i) {
+            continue;
+        }
+        match value {
+            ParamValue::Int32(v) => s.push_str(&format!("{} = {v}\n", def.name)),
+            // `{:?}` keeps a decimal point, so the value reads back as a float; f32 → f64 via
+            // its shortest decimal form keeps the value exact.
+            ParamValue::Float(v) => s.push_str(&format!(
+                "{} = {:?}\n",
+                def.name,
+                v.to_string().parse::<f64>().unwrap_or(f64::from(v))
+            )),
+        }
+    }
+    s
+}
+
+/// Write `store` to `path` atomically (temp file in the same directory, fsync, rename).
+pub fn save_file(path: &Path, store: &ParamStore) -> Result<(), ParamFileError> {
+    let io = |source| ParamFileError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "params".to_owned());
+    let tmp = dir.join(format!(".{name}.tmp"));
+    let write = || -> std::io::Result<()> {
+        let mut f = File::create(&tmp)?;
+        f.write_all(render(store).as_bytes())?;
+        f.sync_all()
+    };
+    if let Err(e) = write() {
+        let _ = fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    if let Err(e) = fs::rename(&tmp, path) {
+        let _ = fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    // Make the rename itself durable; failure here leaves a valid file either way.
+    if let Ok(d) = File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Counters of the persistence layer.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PersistStats {
+    /// Successful saves.
+    pub saves: u64,
+    /// Saves that failed (I/O).
+    pub save_errors: u64,
+    /// Saves refused because the file was corrupt at start.
+    pub blocked: u64,
+}
+
+/// Where parameters are stored, and whether saving is allowed.
+#[derive(Debug, Default)]
+pub struct ParamPersistence {
+    path: Option<PathBuf>,
+    blocked: bool,
+    stats: PersistStats,
+}
+
+impl ParamPersistence {
+    /// No persistence (tests, read-only runs).
+    pub fn disabled() -> Self {
+        Self::default()
+    }
+
+    /// Load `path` into `store` and remember it for saves. A missing file is fine; a corrupt
+    /// or unreadable one leaves the defaults in `store` and blocks saving (see module docs).
+    pub fn open(path: impl Into<PathBuf>, store: &mut ParamStore) -> (Self, LoadOutcome) {
+        let path = path.into();
+        if !path.exists() {
+            return (
+                Self {
+                    path: Some(path),
+                    ..Self::default()
+                },
+                LoadOutcome::NoFile,
+            );
+        }
+        let mut scratch = store.clone();
+        match load_file(&path, &mut scratch) {
+            Ok(report) => {
+                *store = scratch;
+                (
+                    Self {
+                        path: Some(path),
+                        ..Self::default()
+                    },
+                    LoadOutcome::Loaded(report),
+                )
+            }
+            Err(e) => (
+                Self {
+                    path: Some(path),
+                    blocked: true,
+                    ..Self::default()
+                },
+                LoadOutcome::Failed(e),
+            ),
+        }
+    }
+
+    /// Save `store` (no-op when disabled).
+    pub fn save(&mut self, store: &ParamStore) -> Result<(), ParamFileError> {
+        let Some(path) = &self.path else {
+            return Ok(());
+        };
+        if self.blocked {
+            self.stats.blocked += 1;
+            return Err(ParamFileError::Blocked(path.clone()));
+        }
+        match save_file(path, store) {
+            Ok(()) => {
+                self.stats.saves += 1;
+                Ok(())
+            }
+            Err(e) => {
+                self.stats.save_errors += 1;
+                Err(e)
+            }
+        }
+    }
+
+    /// The configured file.
+    pub fn path(&self) -> Option<&Path> {
+        self.path.as_deref()
+    }
+
+    /// Saving is blocked (corrupt file at start).
+    pub fn is_blocked(&self) -> bool {
+        self.blocked
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> PersistStats {
+        self.stats
+    }
+}
