@@ -1,1 +1,110 @@
-//! allocation (in progress).
+//! Control allocation: body wrench → rotor thrusts and shaft angles (DESIGN §5).
+//!
+//! Stage 1, the decomposition of Kamel et al. 2018 (Voliro; PX4
+//! `ActuatorEffectivenessTiltingMultirotor`): a constant 6×12 effectiveness matrix computed from
+//! the geometry ([`effectiveness`]), u = A⁺ w, f_i = ‖u_i‖, δ_i = atan2(u_i,s, u_i,c).
+//!
+//! Stage 2, the physical part ([`Allocator::allocate`]), which handles the failure modes listed
+//! in control_literature §1.1 "What fails" and §4.4:
+//! - saturation with attitude priority: the torque part of u is kept (scaled only if it alone
+//!   exceeds a rotor's maximum), then the force part is scaled by the exact largest factor that
+//!   keeps every rotor within f_max;
+//! - the shaft angle is held when a rotor's demand is near zero (atan2 singularity);
+//! - the target angle is the branch nearest the previous one within the travel limit, with
+//!   ties on 180° reversals going to the smaller |δ|;
+//! - a rotor past the unwind angle (same-direction flips add 360° each) is faded out of the
+//!   allocation through the null space (the other rotors take its share exactly; precomputed
+//!   pseudo-inverses with its columns removed), its shaft swings back toward zero, and it fades
+//!   back in once aligned: the ±360° cable wrap is never reached and the wrench stays whole;
+//! - a servo model (first order + rate limit, exact step) predicts the shaft angle when no
+//!   measurement is given, and the command step from the current angle is limited;
+//! - thrust is commanded along the *actual* shaft direction, f_cmd = max(0, u_iᵀ n_i(δ_meas)),
+//!   and the achieved wrench and saturation flags are reported for the controller's anti-windup;
+//! - one failed rotor: its columns are dropped (precomputed 6×10 pseudo-inverse).
+//!
+//! Pure: no I/O, no clock reads, no heap allocation in [`Allocator::allocate`].
+
+mod allocator;
+pub mod config;
+pub mod effectiveness;
+pub mod shaft;
+
+pub use allocator::Allocator;
+pub use config::{ALLOCATOR_PARAMS, AllocatorConfig};
+
+use crate::types::{ActuatorOutputs, ROTORS, Wrench};
+
+/// Saturation flag bits, the layout of AIRBALL_SATURATION_FLAGS (mavlink-ext airball.xml).
+pub mod saturation {
+    /// At least one rotor is at maximum thrust.
+    pub const THRUST_MAX: u16 = 1;
+    /// At least one shaft servo is rate limited.
+    pub const SERVO_RATE: u16 = 2;
+    /// At least one shaft angle is at its travel limit or unwinding.
+    pub const SERVO_TRAVEL: u16 = 4;
+    /// The force demand was scaled down to keep the torque (attitude priority).
+    pub const FORCE_REDUCED: u16 = 8;
+    /// The torque demand itself was infeasible and scaled down.
+    pub const TORQUE_REDUCED: u16 = 16;
+    /// The allocation runs reconfigured with a failed rotor removed.
+    pub const ROTOR_FAILED: u16 = 32;
+}
+
+/// What the allocator tells the controller after each tick (anti-windup).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AllocationFeedback {
+    /// Wrench the controller asked for, FRD.
+    pub commanded: Wrench,
+    /// Wrench the commanded thrusts produce along the actual shaft directions, FRD.
+    pub achieved: Wrench,
+    /// [`saturation`] flags.
+    pub saturation: u16,
+}
+
+/// One tick's allocation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Allocation {
+    /// Commanded rotor thrust [N] (along the actual shaft direction).
+    pub thrust_n: [f64; ROTORS],
+    /// Rotor command, fraction of maximum RPM in [0, 1].
+    pub throttle: [f64; ROTORS],
+    /// Shaft angle commands [rad], continuous, within the travel limit.
+    pub shaft_rad: [f64; ROTORS],
+    /// Shaft angles used for the thrust projection [rad] (measured, or predicted).
+    pub shaft_ref_rad: [f64; ROTORS],
+    /// Demanded rotor force ‖u_i‖ [N] before the projection onto the actual shaft.
+    pub demand_n: [f64; ROTORS],
+    /// Rotor weights c_i in the allocation (1 = full share; low while a shaft swings).
+    pub weight: [f64; ROTORS],
+    /// The wrench asked for (zero if it was not finite), FRD.
+    pub commanded: Wrench,
+    /// The wrench the commanded thrusts produce along the actual shaft directions, FRD.
+    pub achieved: Wrench,
+    /// Factor applied to the force demand (1 = all of it).
+    pub force_scale: f64,
+    /// Factor applied to the torque demand (1 = all of it).
+    pub torque_scale: f64,
+    /// [`saturation`] flags.
+    pub saturation: u16,
+}
+
+impl Allocation {
+    /// The outputs stage's actuator commands (all zero on the wire when not armed).
+    pub fn to_outputs(&self, armed: bool) -> ActuatorOutputs {
+        ActuatorOutputs {
+            thrust_n: self.thrust_n,
+            throttle: self.throttle,
+            shaft_rad: self.shaft_rad,
+            armed,
+        }
+    }
+
+    /// The anti-windup feedback for [`crate::control::SmcController::note_allocation`].
+    pub fn feedback(&self) -> AllocationFeedback {
+        AllocationFeedback {
+            commanded: self.commanded,
+            achieved: self.achieved,
+            saturation: self.saturation,
+        }
+    }
+}
