@@ -436,3 +436,23 @@ fn v1_frames_bad_crc_and_unknown_ids_are_counted_not_lost() {
     let rx = h.core.link(0).unwrap().rx;
     assert_eq!((rx.bad_crc, rx.unknown_msg), (1, 1));
 }
+
+#[test]
+fn first_poll_sends_autopilot_version_once_unsolicited() {
+    use autopilot::link::{CoreConfig, FakeVehicle, GcsCore, LinkKind};
+    use autopilot::params::{ParamPersistence, ParamStore};
+    let mut core = GcsCore::new(
+        CoreConfig::default(),
+        &[LinkKind::Gcs],
+        ParamStore::new(),
+        ParamPersistence::disabled(),
+    );
+    let mut veh = FakeVehicle::new();
+    core.step(0, &[], &mut veh);
+    let first: Vec<_> = core.outbox().drain().collect();
+    assert_eq!(with_id(&first, 148).len(), 1);
+    assert_eq!(with_id(&first, 148)[0].dest, Dest::All);
+    assert_eq!(with_id(&first, 0).len(), 1, "and a heartbeat at once");
+    core.step(4_000, &[], &mut veh);
+    assert!(with_id(&core.outbox().drain().collect::<Vec<_>>(), 148).is_empty());
+}

@@ -4,13 +4,13 @@
 
 use std::collections::VecDeque;
 
-use mavlink_ext::airball::{FILE_TRANSFER_PROTOCOL_DATA, MavMessage, TIMESYNC_DATA};
+use mavlink_ext::airball::{MavMessage, TIMESYNC_DATA};
 
 use super::outbox::{Dest, LinkId, Outbox};
 use super::setpoint::{
     self, OffboardSetpoint, OffboardStats, PositionTargetMsg, Refusal, SetpointLimits,
 };
-use super::streams::{LinkKind, StreamTable};
+use super::streams::{IntervalError, LinkKind, StreamTable};
 use super::telemetry::{self, TelemetryContext};
 use super::vehicle::{Px4Mode, Severity, SystemStatus, VehicleApi, VehicleSnapshot};
 use super::wire::{FrameError, Reader, RxFrame};
@@ -117,6 +117,7 @@ pub struct GcsCore {
     /// A command reached the vehicle: re-read the snapshot before the heartbeat check.
     pub(super) vehicle_touched: bool,
     last_hb: Option<(bool, Px4Mode, SystemStatus)>,
+    version_sent: bool,
     last_reached: u32,
     refusal_text_at: [Option<u64>; Refusal::COUNT],
     due: Vec<u32>,
@@ -149,6 +150,7 @@ impl GcsCore {
             snap: VehicleSnapshot::initial(GeoPoint::FLORIDA_TECH),
             vehicle_touched: false,
             last_hb: None,
+            version_sent: false,
             last_reached: 0,
             refusal_text_at: [None; Refusal::COUNT],
             due: Vec::new(),
@@ -229,19 +231,19 @@ impl GcsCore {
             && (target_component == 0 || target_component == self.cfg.component_id)
     }
 
-    fn not_for_us(&mut self, link: LinkId) {
+    pub(super) fn not_for_us(&mut self, link: LinkId) {
         if let Some(l) = self.links.get_mut(link) {
             l.rx.not_for_us += 1;
         }
     }
 
-    fn ignored(&mut self, link: LinkId) {
+    pub(super) fn ignored(&mut self, link: LinkId) {
         if let Some(l) = self.links.get_mut(link) {
             l.rx.ignored += 1;
         }
     }
 
-    fn bad_enum(&mut self, link: LinkId) {
+    pub(super) fn bad_enum(&mut self, link: LinkId) {
         if let Some(l) = self.links.get_mut(link) {
             l.rx.bad_enum += 1;
         }
@@ -437,26 +439,6 @@ impl GcsCore {
         }
     }
 
-    /// PING (deprecated in the spec, but MAVSDK pings PX4 every 5 s, §8.3): answer requests
-    /// (target 0/0) to the sender.
-    #[allow(deprecated)]
-    fn handle_ping(&mut self, link: LinkId, f: &RxFrame) {
-        match f.decode() {
-            Ok(MavMessage::PING(p)) if p.target_system == 0 && p.target_component == 0 => {
-                let reply = mavlink_ext::airball::PING_DATA {
-                    time_usec: p.time_usec,
-                    seq: p.seq,
-                    target_system: f.sys_id,
-                    target_component: f.comp_id,
-                };
-                self.out.send(Dest::Link(link), &MavMessage::PING(reply));
-            }
-            // A reply to someone's ping: nothing to do.
-            Ok(_) => self.ignored(link),
-            Err(_) => self.bad_enum(link),
-        }
-    }
-
     fn deliver(
         &mut self,
         now_us: u64,
@@ -480,48 +462,6 @@ impl GcsCore {
                 }
             }
         }
-    }
-
-    /// MAVLink FTP is not implemented: NAK every request at once, so MAVProxy falls back to
-    /// PARAM_REQUEST_LIST after ~1 s instead of retrying for ~11 s (clients.md §4(c)).
-    fn handle_ftp(&mut self, link: LinkId, src: (u8, u8), m: &FILE_TRANSFER_PROTOCOL_DATA) {
-        if !(m.target_system == 0 || m.target_system == self.cfg.system_id) {
-            return self.not_for_us(link);
-        }
-        const ACK: u8 = 128;
-        const NAK: u8 = 129;
-        const ERR_FAIL: u8 = 1;
-        const ERR_FILE_NOT_FOUND: u8 = 10;
-        let req = m.payload;
-        let opcode = req[3];
-        let mut p = [0u8; 251];
-        let seq = u16::from_le_bytes([req[0], req[1]]).wrapping_add(1);
-        p[0..2].copy_from_slice(&seq.to_le_bytes());
-        p[2] = req[2];
-        p[5] = opcode;
-        match opcode {
-            // TerminateSession, ResetSessions: nothing open, so success.
-            1 | 2 => p[3] = ACK,
-            // ListDirectory, OpenFileRO, OpenFileWO, CalcFileCRC32: no file system here.
-            3 | 4 | 11 | 14 => {
-                p[3] = NAK;
-                p[4] = 1;
-                p[12] = ERR_FILE_NOT_FOUND;
-            }
-            _ => {
-                p[3] = NAK;
-                p[4] = 1;
-                p[12] = ERR_FAIL;
-            }
-        }
-        let reply = FILE_TRANSFER_PROTOCOL_DATA {
-            target_network: 0,
-            target_system: src.0,
-            target_component: src.1,
-            payload: p,
-        };
-        self.out
-            .send(Dest::Link(link), &MavMessage::FILE_TRANSFER_PROTOCOL(reply));
     }
 
     /// Finish a poll: operator texts, HEARTBEAT on any arming/mode/status change, due
@@ -573,8 +513,31 @@ impl GcsCore {
                 }
             }
         }
+        if !self.version_sent {
+            // PX4 sends AUTOPILOT_VERSION once, unsolicited, at start (§3).
+            self.out
+                .send(Dest::All, &telemetry::autopilot_version(self.cfg.system_id));
+            self.version_sent = true;
+        }
         self.params.tick(now_us, &mut self.out);
         self.mission.tick(now_us, &mut self.out);
+    }
+
+    /// Change a stream's rate on `link` as SET_MESSAGE_INTERVAL would: `interval_us` −1 off,
+    /// 0 default, positive = interval [µs]. For the vehicle loop, e.g. to thin telemetry when
+    /// sim time runs much faster than wall time and sim-time rates would flood the clients.
+    pub fn set_message_interval(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        msg_id: u32,
+        interval_us: f64,
+    ) -> Result<(), IntervalError> {
+        let l = self
+            .links
+            .get_mut(link)
+            .ok_or(IntervalError::UnknownMessage)?;
+        l.streams.set_interval(now_us, msg_id, interval_us)
     }
 
     /// One whole poll without sockets: `begin`, every `(link, frame)`, `finish` (tests).

@@ -26,6 +26,7 @@ mod fake;
 pub mod geo;
 pub mod outbox;
 mod server;
+mod services;
 pub mod setpoint;
 pub mod streams;
 pub mod telemetry;

@@ -135,6 +135,11 @@ impl GcsServer {
         }
     }
 
+    /// The protocol core, mutable (e.g. [`GcsCore::set_message_interval`]).
+    pub fn core_mut(&mut self) -> &mut GcsCore {
+        &mut self.core
+    }
+
     /// The protocol core (parameters, missions, counters).
     pub fn core(&self) -> &GcsCore {
         &self.core
