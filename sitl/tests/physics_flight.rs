@@ -94,13 +94,16 @@ fn level_hover_allocation_holds_altitude_and_attitude() {
     let rpm = throttle * sim.thrust_curve().max_rpm();
     sim.set_actuator_state(&[rpm, rpm, rpm, rpm, 0.0, 0.0], &[0.0; 6]);
     sim.set_command(&cmd);
-    // The moving masses are symmetric at δ = 0 (trimmed CoG): no disturbance torque.
+    // The moving masses are symmetric at δ = 0 (trimmed CoG): no disturbance torque; drag and
+    // reaction torques cancel pairwise. The state is an exact equilibrium (drift bound 1 nm).
     assert!(sim.cog_offset_frd_m().norm() < 1e-15);
+    let mut max_drift = 0.0f64;
     for _ in 0..5 {
         sim.step_n(1000);
         let t = sim.truth();
+        max_drift = max_drift.max((t.p_ned - start.p_ned).norm());
         assert!(
-            (t.p_ned - start.p_ned).norm() < 1e-3,
+            (t.p_ned - start.p_ned).norm() < 1e-9,
             "drifted to {} at {} µs",
             t.p_ned,
             t.time_us
@@ -109,6 +112,7 @@ fn level_hover_allocation_holds_altitude_and_attitude() {
         let thrust: f64 = t.actuators.thrust_n.iter().sum();
         assert!((thrust - 4.98 * G).abs() < 1e-3, "total thrust {thrust}");
     }
+    println!("5 s level hover: max position drift {max_drift:.3e} m");
 }
 
 #[test]
