@@ -63,6 +63,7 @@ mod parse;
 pub mod path;
 pub mod profile;
 pub mod report;
+pub mod runner;
 
 pub use error::MissionError;
 pub use mission::{
