@@ -14,7 +14,9 @@
 //! - [`mission`]: the MAVLink mission protocol and onboard execution;
 //! - [`params`]: the parameter registry, protocol and persistent store;
 //! - [`link`]: MAVLink links to ground stations and APIs;
-//! - [`plant`]: the simulator / hardware I/O link (HIL messages, lockstep).
+//! - [`plant`]: the simulator / hardware I/O link (HIL messages, lockstep);
+//! - [`runtime`]: the vehicle bound to its links and plant (the process's loop);
+//! - [`vehicle`]: the loop that runs the stages in order, once per control tick.
 
 pub mod allocation;
 pub mod commander;
@@ -26,4 +28,6 @@ pub mod mission;
 pub mod model;
 pub mod params;
 pub mod plant;
+pub mod runtime;
 pub mod types;
+pub mod vehicle;

@@ -1,1 +1,193 @@
-fn main() {}
+//! `airball-autopilot`: the Air-Ball flight stack as a process.
+//!
+//! Connects to the plant (`--sim tcp:HOST:PORT`, default 127.0.0.1:4560+instance, retried
+//! until the simulator is up; or `--io serial:DEVICE:BAUD` on the vehicle), serves MAVLink on
+//! the GCS link (UDP 18570+i → 14550) and the API link (UDP 14580+i → 14540+i), and runs the
+//! vehicle loop in lockstep with the plant's clock.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+
+use autopilot::link::{GcsServer, GeoPoint, LinkConfig, UdpEndpoint};
+use autopilot::params::{LoadOutcome, ParamPersistence, ParamStore};
+use autopilot::plant::geo::Home;
+use autopilot::plant::{PlantLink, PlantLinkConfig, PlantSpec};
+use autopilot::runtime::{self, Runtime, params_map};
+use autopilot::vehicle::Vehicle;
+
+/// Command-line arguments, as typed (validated into [`Config`]).
+#[derive(Debug, Parser)]
+#[command(name = "airball-autopilot", version, about = "Air-Ball autopilot (PX4-compatible MAVLink)")]
+struct Args {
+    /// SITL instance: system id 1+N, ports 4560+N, 18570+N, 14580+N → 14540+N.
+    #[arg(long, default_value_t = 0)]
+    instance: u16,
+    /// Simulator link, `tcp:HOST:PORT` (default tcp:127.0.0.1:4560+instance).
+    #[arg(long, conflicts_with = "io")]
+    sim: Option<String>,
+    /// Hardware I/O link on the vehicle, `serial:DEVICE:BAUD`.
+    #[arg(long)]
+    io: Option<String>,
+    /// Parameter file (loaded at start, saved atomically on every change).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// GCS link remote address (default 127.0.0.1:14550).
+    #[arg(long)]
+    gcs_remote: Option<SocketAddr>,
+    /// API link remote address (default 127.0.0.1:14540+instance).
+    #[arg(long)]
+    api_remote: Option<SocketAddr>,
+    /// Bind address for both links (default 127.0.0.1; anything else exposes the vehicle).
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: std::net::IpAddr,
+    /// Give up if the plant is not reachable within this many seconds (0 = retry forever).
+    #[arg(long, default_value_t = 60.0)]
+    connect_timeout_s: f64,
+}
+
+/// Validated configuration.
+struct Config {
+    instance: u16,
+    plant: PlantSpec,
+    params: Option<PathBuf>,
+    links: LinkConfig,
+    connect_timeout: Option<Duration>,
+}
+
+impl Args {
+    fn validate(self) -> Result<Config> {
+        if self.instance > 99 {
+            bail!("--instance {} out of range (0..=99)", self.instance);
+        }
+        let plant = match (&self.sim, &self.io) {
+            (Some(s), None) => PlantSpec::parse(s).with_context(|| format!("--sim {s}"))?,
+            (None, Some(s)) => PlantSpec::parse(s).with_context(|| format!("--io {s}"))?,
+            _ => PlantSpec::default_sim(self.instance),
+        };
+        let mut links = LinkConfig::px4_sitl(self.instance);
+        for (ep, remote) in [(&mut links.gcs, self.gcs_remote), (&mut links.api, self.api_remote)] {
+            if let Some(ep) = ep.as_mut() {
+                if let Some(r) = remote {
+                    ep.remote = r;
+                }
+                ep.bind.set_ip(self.bind);
+            }
+        }
+        let t = self.connect_timeout_s;
+        if !t.is_finite() || t < 0.0 {
+            bail!("--connect-timeout-s must be ≥ 0 (got {t})");
+        }
+        Ok(Config {
+            instance: self.instance,
+            plant,
+            params: self.params,
+            links,
+            connect_timeout: (t > 0.0).then(|| Duration::from_secs_f64(t)),
+        })
+    }
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("airball-autopilot: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run() -> Result<ExitCode> {
+    let cfg = Args::parse().validate()?;
+    let stop = Arc::new(AtomicBool::new(false));
+    install_signal_handlers(stop.clone())?;
+
+    let mut store = ParamStore::new();
+    let persistence = match &cfg.params {
+        Some(path) => {
+            let (p, outcome) = ParamPersistence::open(path.clone(), &mut store);
+            if let LoadOutcome::Failed(e) = &outcome {
+                eprintln!(
+                    "airball-autopilot: parameter file {} unusable ({e}); defaults in effect, file left untouched",
+                    path.display()
+                );
+            }
+            p
+        }
+        None => ParamPersistence::disabled(),
+    };
+    let home = GeoPoint {
+        lat_deg: store.f64_or("HOME_LAT", 28.0653),
+        lon_deg: store.f64_or("HOME_LON", -80.6236),
+        alt_m: store.f64_or("HOME_ALT", 10.0),
+    };
+    let (vcfg, refused) = params_map::vehicle_config(&store);
+    for r in refused {
+        eprintln!("airball-autopilot: parameter {r} refused by its stage; default kept");
+    }
+    let mut rt = Runtime::new(Vehicle::new(vcfg), home);
+    rt.apply_failed_mask(&store);
+    let links = cfg.links;
+    let mut server = GcsServer::new(links, store, persistence).context("MAVLink links")?;
+
+    let mut plant_cfg = PlantLinkConfig::for_instance(u8::try_from(cfg.instance).unwrap_or(0));
+    plant_cfg.home = Home { lat_deg: home.lat_deg, lon_deg: home.lon_deg, alt_m: home.alt_m };
+    plant_cfg.connect_timeout = cfg.connect_timeout;
+    println!(
+        "airball-autopilot: instance {} system {} plant {:?} gcs {} api {}",
+        cfg.instance,
+        links.core.system_id,
+        cfg.plant,
+        describe(links.gcs),
+        describe(links.api),
+    );
+    let mut plant = PlantLink::connect(cfg.plant.clone(), plant_cfg).context("plant link")?;
+    println!("airball-autopilot: plant connected");
+    let stop_flag = stop.clone();
+    let stats = runtime::run(&mut rt, &mut server, &mut plant, Duration::from_millis(4), &move || {
+        stop_flag.load(Ordering::Relaxed)
+    });
+    let sim_s = stats.sim_time_us as f64 * 1e-6;
+    println!(
+        "airball-autopilot: stopped after {} ticks, {:.1} s sim in {:.1} s wall ({:.1}× real time), {} deadline misses, sensor dropouts {}",
+        stats.ticks,
+        sim_s,
+        stats.wall_s,
+        if stats.wall_s > 0.0 { sim_s / stats.wall_s } else { 0.0 },
+        rt.deadline_misses,
+        rt.vehicle.counters().sensor_dropouts,
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn describe(ep: Option<UdpEndpoint>) -> String {
+    ep.map_or_else(|| "off".into(), |e| format!("udp://{}→{}", e.bind, e.remote))
+}
+
+/// SIGINT and SIGTERM set the stop flag; the loop exits at its next frame or receive timeout.
+fn install_signal_handlers(stop: Arc<AtomicBool>) -> Result<()> {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    std::thread::Builder::new().name("signals".into()).spawn(move || {
+        rt.block_on(async move {
+            let mut term = match tokio::signal::unix::signal(
+                tokio::signal::unix::SignalKind::terminate(),
+            ) {
+                Ok(t) => t,
+                Err(_) => return,
+            };
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            stop.store(true, Ordering::Relaxed);
+        });
+    })?;
+    Ok(())
+}

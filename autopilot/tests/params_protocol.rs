@@ -4,7 +4,7 @@ mod link_support;
 
 use autopilot::link::wire::Writer;
 use autopilot::link::{Dest, RxFrame};
-use autopilot::params::{PARAMS, ParamStore, ParamValue, wire_type};
+use autopilot::params::{ParamStore, ParamValue, params, wire_type};
 use link_support::*;
 use mavlink_ext::airball::*;
 
@@ -60,7 +60,7 @@ fn request_list_streams_every_parameter_once_paced() {
         assert_eq!(dest, Dest::Link(0), "list goes back on the requesting link");
         assert_eq!(usize::from(v.param_count), n);
         seen[usize::from(v.param_index)] += 1;
-        let def = &PARAMS[usize::from(v.param_index)];
+        let def = &params()[usize::from(v.param_index)];
         assert_eq!(v.param_id.to_str().unwrap(), def.name);
     }
     assert!(

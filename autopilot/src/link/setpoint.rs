@@ -86,6 +86,8 @@ pub struct PoseSetpoint {
     pub q_ned_frd: Option<UnitQuaternion<f64>>,
     /// Body rate [rad/s], FRD.
     pub omega_frd: Option<Vector3<f64>>,
+    /// Vehicle time the reference is for [ms] (`time_boot_ms`; 0 = unstamped, fly as now).
+    pub time_boot_ms: Option<u32>,
 }
 
 /// A validated offboard setpoint.
@@ -465,6 +467,7 @@ pub fn pose_from_msg(
         accel_ned,
         q_ned_frd,
         omega_frd,
+        time_boot_ms: (m.time_boot_ms != 0).then_some(m.time_boot_ms),
     })
 }
 

@@ -1,4 +1,4 @@
-//! Parameters: the registry of every tunable ([`PARAMS`]), the live values ([`ParamStore`]),
+//! Parameters: the registry of every tunable ([`params()`]), the live values ([`ParamStore`]),
 //! their atomic file persistence ([`ParamPersistence`]) and the MAVLink parameter protocol
 //! ([`ParamProtocol`], PX4 flavour with bytewise integer encoding).
 //!
@@ -18,5 +18,5 @@ pub use persist::{
     save_file,
 };
 pub use protocol::{ParamProtocol, ParamStats, ParamStreamConfig, param_name};
-pub use registry::{PARAMS, ParamDef, ParamKind};
+pub use registry::{BASE_PARAMS, ParamDef, ParamKind, params};
 pub use store::{ParamError, ParamStore, ParamValue};

@@ -2,7 +2,7 @@
 //! (so QGroundControl and MAVSDK find what they look for, mavlink_compat.md §6.2) and Air-Ball
 //! names for the controller, allocation and estimator.
 //!
-//! Order is the wire order: `param_index` is the position in [`PARAMS`], stable within a build
+//! Order is the wire order: `param_index` is the position in [`params()`], stable within a build
 //! (QGC re-requests missing indices by index, §6.1). Append new entries; do not reorder.
 
 /// Parameter value type on the wire.
@@ -73,7 +73,8 @@ const fn i(
 
 /// All parameters, in wire order (one per line, kept as a table).
 #[rustfmt::skip]
-pub const PARAMS: &[ParamDef] = &[
+/// The fixed part of the table: PX4 names and Air-Ball process settings.
+pub const BASE_PARAMS: &[ParamDef] = &[
     // --- System and links.
     i("MAV_SYS_ID", 1.0, 1.0, 250.0, "", "MAVLink system id (takes effect at restart; SITL uses 1 + instance)"),
     i("SYS_AUTOSTART", 52000.0, 0.0, 9_999_999.0, "", "Airframe id; non-zero tells QGC the airframe is set up (52000 = Air-Ball)"),
@@ -101,37 +102,9 @@ pub const PARAMS: &[ParamDef] = &[
     f("MPC_TKO_SPEED", 1.5, 0.5, 5.0, "m/s", "Take-off climb rate"),
     f("MPC_ACC_HOR_MAX", 5.0, 2.0, 15.0, "m/s^2", "Maximum horizontal acceleration of generated trajectories"),
     f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "Maximum heading rate of generated trajectories"),
-    // --- Sliding mode controller, translation (s_p = e_v + λ e_p; DESIGN §4).
-    f("SMC_POS_LAM", 2.0, 0.01, 50.0, "1/s", "Translational sliding surface slope λ_p"),
-    f("SMC_POS_K", 3.0, 0.0, 100.0, "1/s", "Translational linear reaching gain K_p"),
-    f("SMC_POS_KS", 1.0, 0.0, 50.0, "m/s^2", "Translational switching gain k_p (≥ disturbance bound)"),
-    f("SMC_POS_PHI", 0.1, 0.001, 10.0, "m/s", "Translational boundary layer Φ_p"),
-    f("SMC_POS_KI", 0.0, 0.0, 50.0, "1/s^2", "Translational integral gain"),
-    // --- Sliding mode controller, rotation (s_R = e_Ω + λ e_R).
-    f("SMC_ATT_LAM", 8.0, 0.01, 100.0, "1/s", "Rotational sliding surface slope λ_R"),
-    f("SMC_ATT_K", 10.0, 0.0, 200.0, "1/s", "Rotational linear reaching gain K_R"),
-    f("SMC_ATT_KS", 5.0, 0.0, 200.0, "rad/s^2", "Rotational switching gain k_R"),
-    f("SMC_ATT_PHI", 0.2, 0.001, 10.0, "rad/s", "Rotational boundary layer Φ_R"),
-    f("SMC_ATT_KI", 0.0, 0.0, 100.0, "1/s^2", "Rotational integral gain"),
-    // --- Control allocation and actuators (DESIGN §5).
-    f("CA_F_EPS", 0.3, 0.0, 5.0, "N", "Rotor thrust below which the shaft angle is held (near-zero thrust hold)"),
-    f("CA_TRAVEL_DEG", 360.0, 0.0, 360.0, "deg", "Shaft servo travel limit (±)"),
-    f("CA_SV_RATE", 300.0, 1.0, 2000.0, "deg/s", "Shaft servo rate limit"),
-    f("CA_THR_MAX", 34.1, 1.0, 100.0, "N", "Maximum rotor thrust"),
+    // --- Control allocation: rotor failure (the stage tunables SMC_*, CA_*, EKF_* follow
+    // the fixed table, generated from the stages' own tables; see `params()`).
     i("CA_FAILED_MASK", 0.0, 0.0, 63.0, "", "Rotors marked failed (bit i = rotor i+1); allocation reconfigures"),
-    // --- Estimator noise (EKF_*; 1σ densities or standard deviations).
-    f("EKF_GYR_NOISE", 0.0012, 1e-5, 1.0, "rad/s", "Gyro noise"),
-    f("EKF_ACC_NOISE", 0.03, 1e-4, 10.0, "m/s^2", "Accelerometer noise"),
-    f("EKF_GYR_B_NOISE", 1e-5, 0.0, 0.01, "rad/s^2", "Gyro bias random walk"),
-    f("EKF_ACC_B_NOISE", 1e-4, 0.0, 0.1, "m/s^3", "Accelerometer bias random walk"),
-    f("EKF_MOC_P_NOISE", 0.002, 1e-5, 1.0, "m", "Motion capture position noise"),
-    f("EKF_MOC_A_NOISE", 0.01, 1e-5, 1.0, "rad", "Motion capture attitude noise"),
-    f("EKF_MOC_DELAY", 5.0, 0.0, 300.0, "ms", "Motion capture latency"),
-    f("EKF_GPS_P_NOISE", 0.5, 0.01, 10.0, "m", "GPS position noise"),
-    f("EKF_GPS_V_NOISE", 0.3, 0.01, 5.0, "m/s", "GPS velocity noise"),
-    f("EKF_GPS_DELAY", 110.0, 0.0, 300.0, "ms", "GPS latency"),
-    f("EKF_BARO_NOISE", 1.5, 0.01, 15.0, "m", "Barometer altitude noise"),
-    f("EKF_MAG_NOISE", 0.05, 0.001, 1.0, "gauss", "Magnetometer noise"),
     // --- Home (local NED origin).
     f("HOME_LAT", 28.0653, -90.0, 90.0, "deg", "Home latitude (float32: ~0.2 m resolution)"),
     f("HOME_LON", -80.6236, -180.0, 180.0, "deg", "Home longitude"),
@@ -168,36 +141,26 @@ pub const PARAMS: &[ParamDef] = &[
     i("UAVCAN_ENABLE", 0.0, 0.0, 3.0, "", "UAVCAN (not fitted)"),
 ];
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn table_is_well_formed() {
-        let mut names = std::collections::HashSet::new();
-        for p in PARAMS {
-            assert!(
-                !p.name.is_empty() && p.name.len() <= 16 && p.name.is_ascii(),
-                "{}",
-                p.name
-            );
-            assert!(names.insert(p.name), "duplicate {}", p.name);
-            assert!(
-                p.min <= p.default && p.default <= p.max,
-                "{} default out of range",
-                p.name
-            );
-            if p.kind == ParamKind::Int32 {
-                for v in [p.default, p.min, p.max] {
-                    assert!(
-                        v.fract() == 0.0 && v.abs() <= f64::from(i32::MAX),
-                        "{} not integral",
-                        p.name
-                    );
-                }
-            }
-            assert!(!p.description.is_empty());
+/// The whole table: [`BASE_PARAMS`], then every tunable of the controller
+/// ([`crate::control::SMC_PARAMS`]), the allocation ([`crate::allocation::ALLOCATOR_PARAMS`]) and
+/// the estimator ([`crate::estimator::PARAMS`]), with the stage's own name, range and default.
+/// One source of truth: a stage that adds a gain adds a parameter.
+pub fn params() -> &'static [ParamDef] {
+    static TABLE: std::sync::LazyLock<Vec<ParamDef>> = std::sync::LazyLock::new(|| {
+        let smc = crate::control::SmcConfig::default();
+        let alloc = crate::allocation::AllocatorConfig::default();
+        let ekf = crate::estimator::EstimatorConfig::default();
+        let mut t = BASE_PARAMS.to_vec();
+        for s in crate::control::SMC_PARAMS.iter() {
+            t.push(f(s.name, smc.get(s.name).unwrap_or(s.min), s.min, s.max, s.unit, s.description));
         }
-        assert!(PARAMS.len() < usize::from(u16::MAX));
-    }
+        for s in crate::allocation::ALLOCATOR_PARAMS.iter() {
+            t.push(f(s.name, alloc.get(s.name).unwrap_or(s.min), s.min, s.max, s.unit, s.description));
+        }
+        for s in crate::estimator::PARAMS {
+            t.push(f(s.name, (s.get)(&ekf), s.min, s.max, s.unit, "Estimator tunable (see estimator::config)"));
+        }
+        t
+    });
+    &TABLE
 }

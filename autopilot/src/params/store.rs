@@ -1,6 +1,6 @@
 //! Parameter values: typed, range-checked, looked up by name or index.
 
-use super::registry::{PARAMS, ParamDef, ParamKind};
+use super::registry::{ParamDef, ParamKind, params};
 
 /// A parameter value.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,7 +52,7 @@ impl std::fmt::Display for ParamError {
 
 impl std::error::Error for ParamError {}
 
-/// The live parameter values, one per [`PARAMS`] entry.
+/// The live parameter values, one per [`params()`] entry.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParamStore {
     values: Vec<ParamValue>,
@@ -75,7 +75,7 @@ impl ParamStore {
     /// Every parameter at its default.
     pub fn new() -> Self {
         Self {
-            values: PARAMS.iter().map(default_value).collect(),
+            values: params().iter().map(default_value).collect(),
         }
     }
 
@@ -91,12 +91,12 @@ impl ParamStore {
 
     /// Index of `name` (exact, case-sensitive as PX4).
     pub fn index_of(&self, name: &str) -> Option<usize> {
-        PARAMS.iter().position(|d| d.name == name)
+        params().iter().position(|d| d.name == name)
     }
 
     /// Definition at `index`.
     pub fn def(&self, index: usize) -> Option<&'static ParamDef> {
-        PARAMS.get(index)
+        params().get(index)
     }
 
     /// Value at `index`.
@@ -171,7 +171,7 @@ impl ParamStore {
 
     /// (definition, value) pairs in wire order.
     pub fn iter(&self) -> impl Iterator<Item = (&'static ParamDef, ParamValue)> + '_ {
-        PARAMS.iter().zip(self.values.iter().copied())
+        params().iter().zip(self.values.iter().copied())
     }
 }
 

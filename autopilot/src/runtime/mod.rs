@@ -1,0 +1,375 @@
+//! The autopilot process: the vehicle loop bound to its links and its plant.
+//!
+//! [`Runtime`] owns the [`Vehicle`] and implements the links' [`VehicleApi`]: it translates
+//! typed link requests into commander requests and setpoints, and the loop's status into the
+//! snapshot telemetry is built from. [`run`] is the lockstep loop: wait for the plant's frame
+//! (its `time_usec` is the clock), poll the links at that time, step the vehicle, answer the
+//! plant.
+
+pub mod params_map;
+mod snapshot;
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use crate::commander::{Event, FlightMode, Refusal, Request};
+use crate::guidance::mission_exec::NavItem;
+use crate::guidance::offboard::{AttitudeTarget, PositionTarget};
+use crate::link::{
+    CommandResult, GcsServer, GeoPoint, HomeRequest, OffboardSetpoint, Severity, StatusText,
+    VehicleApi, VehicleCommand, VehicleSnapshot,
+};
+use crate::mission::MissionItem;
+use crate::params::ParamStore;
+use crate::plant::{PlantError, PlantLink};
+use crate::types::{PoseReference, SensorInputs};
+use crate::vehicle::Vehicle;
+
+/// MAV_CMD numbers the mission converter understands.
+mod cmd {
+    pub const NAV_WAYPOINT: u16 = 16;
+    pub const NAV_LOITER_TIME: u16 = 19;
+    pub const NAV_RETURN_TO_LAUNCH: u16 = 20;
+    pub const NAV_LAND: u16 = 21;
+    pub const NAV_TAKEOFF: u16 = 22;
+    pub const DO_CHANGE_SPEED: u16 = 178;
+    pub const AIRBALL_NAV_POSE: u16 = 52100;
+}
+
+/// The vehicle as the links see it.
+#[derive(Debug)]
+pub struct Runtime {
+    /// The flight stack.
+    pub vehicle: Vehicle,
+    origin: GeoPoint,
+    home: GeoPoint,
+    texts: VecDeque<StatusText>,
+    last_inputs: Option<SensorInputs>,
+    /// Ticks whose compute time exceeded the control period.
+    pub deadline_misses: u32,
+    mission_items: Vec<MissionItem>,
+    reached_count: u32,
+    last_reached: Option<u16>,
+    battery_consumed_mah: f64,
+}
+
+impl Runtime {
+    /// A runtime around `vehicle` with the local origin (and home) at `origin`.
+    pub fn new(vehicle: Vehicle, origin: GeoPoint) -> Self {
+        Self {
+            vehicle,
+            origin,
+            home: origin,
+            texts: VecDeque::new(),
+            last_inputs: None,
+            deadline_misses: 0,
+            mission_items: Vec::new(),
+            reached_count: 0,
+            last_reached: None,
+            battery_consumed_mah: 0.0,
+        }
+    }
+
+    /// Queue an operator message.
+    pub fn say(&mut self, severity: Severity, text: impl Into<String>) {
+        if self.texts.len() < 32 {
+            self.texts.push_back(StatusText { severity, text: text.into() });
+        }
+    }
+
+    /// One control tick with this frame's inputs (links already polled).
+    pub fn step(&mut self, now_us: u64, inputs: &SensorInputs) -> crate::types::ActuatorOutputs {
+        let dt_h = self
+            .last_inputs
+            .map_or(0.0, |i| now_us.saturating_sub(i.imu.time_us) as f64 / 3.6e9);
+        let out = self.vehicle.step(now_us, inputs);
+        self.last_inputs = Some(*inputs);
+        let thrust_n: f64 = out.thrust_n.iter().sum();
+        self.battery_consumed_mah += snapshot::battery_current_a(thrust_n) * dt_h * 1000.0;
+        if let Some(seq) = self.vehicle.status().guidance.item_reached {
+            self.reached_count += 1;
+            self.last_reached = Some(seq);
+        }
+        let events: Vec<Event> = self.vehicle.take_events().collect();
+        for e in events {
+            match e {
+                Event::Armed => self.say(Severity::Info, "Armed"),
+                Event::Disarmed(why) => self.say(Severity::Info, format!("Disarmed: {why}")),
+                Event::ModeChanged(m) => self.say(Severity::Info, format!("Mode: {m:?}")),
+                Event::Failsafe(why) => self.say(Severity::Warning, format!("Failsafe: {why}")),
+            }
+        }
+        out
+    }
+
+    fn refusal(r: Refusal) -> CommandResult {
+        match r {
+            Refusal::TemporarilyRejected(why) => CommandResult::TemporarilyRejected(why),
+            Refusal::Denied(why) => CommandResult::Denied(why),
+        }
+    }
+
+    fn req(&mut self, now_us: u64, r: Request) -> CommandResult {
+        match self.vehicle.request(now_us, r) {
+            Ok(()) => CommandResult::Accepted,
+            Err(e) => {
+                self.say(Severity::Warning, e.reason());
+                Self::refusal(e)
+            }
+        }
+    }
+
+    /// Convert stored MISSION_ITEM_INTs to local items (None: an item we cannot fly).
+    fn nav_items(&self, items: &[MissionItem]) -> Option<Vec<NavItem>> {
+        let mut out = Vec::with_capacity(items.len());
+        let current = self.vehicle.status().reference;
+        for it in items {
+            let p = it.position_ned(&self.origin, self.home.alt_m);
+            let p_ned = |p: Option<[Option<f64>; 3]>| {
+                let p = p.unwrap_or([None; 3]);
+                Vector3::new(
+                    p[0].unwrap_or(current.p_ned.x),
+                    p[1].unwrap_or(current.p_ned.y),
+                    p[2].unwrap_or(current.p_ned.z),
+                )
+            };
+            let item = match it.command {
+                cmd::NAV_WAYPOINT => NavItem::Waypoint {
+                    p_ned: p_ned(p),
+                    yaw_rad: it.params[3].is_finite().then(|| f64::from(it.params[3]).to_radians()),
+                    hold_s: f64::from(it.params[0]).max(0.0),
+                },
+                cmd::AIRBALL_NAV_POSE => {
+                    let [w, x, y, z] = it.params.map(f64::from);
+                    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+                    NavItem::Pose { p_ned: p_ned(p), q_ned_frd: q, hold_s: 1.0 }
+                }
+                cmd::NAV_TAKEOFF => {
+                    let down = p.and_then(|p| p[2]).unwrap_or(-2.5);
+                    let ground = self.vehicle.status().estimate.p_ned.z;
+                    NavItem::Takeoff { alt_above_ground_m: (ground - down).max(0.5) }
+                }
+                cmd::NAV_LOITER_TIME => NavItem::LoiterTime { time_s: f64::from(it.params[0]) },
+                cmd::DO_CHANGE_SPEED => NavItem::ChangeSpeed { speed_mps: f64::from(it.params[1]) },
+                cmd::NAV_LAND => NavItem::Land,
+                cmd::NAV_RETURN_TO_LAUNCH => NavItem::ReturnToLaunch,
+                _ => return None,
+            };
+            out.push(item);
+        }
+        Some(out)
+    }
+}
+
+impl VehicleApi for Runtime {
+    fn snapshot(&self) -> VehicleSnapshot {
+        snapshot::build(self)
+    }
+
+    fn command(&mut self, now_us: u64, c: VehicleCommand) -> CommandResult {
+        match c {
+            VehicleCommand::Arm { force } => self.req(now_us, Request::Arm { force }),
+            VehicleCommand::Disarm { force } => self.req(now_us, Request::Disarm { force }),
+            VehicleCommand::Takeoff { alt_above_home_m, .. } => {
+                self.req(now_us, Request::Takeoff { alt_above_home_m })
+            }
+            VehicleCommand::Land => self.req(now_us, Request::Land),
+            VehicleCommand::ReturnToLaunch => self.req(now_us, Request::SetMode(FlightMode::Rtl)),
+            VehicleCommand::SetMode(m) => {
+                let mode = FlightMode::from_px4(m.main, m.sub);
+                if mode == FlightMode::Termination {
+                    return self.req(now_us, Request::Terminate);
+                }
+                self.req(now_us, Request::SetMode(mode))
+            }
+            VehicleCommand::Terminate => self.req(now_us, Request::Terminate),
+            VehicleCommand::MissionStart { first_item } => {
+                if let Some(i) = first_item
+                    && !self.vehicle.set_mission_current(usize::from(i))
+                {
+                    return CommandResult::Denied("mission item out of range");
+                }
+                self.req(now_us, Request::SetMode(FlightMode::Mission))
+            }
+            VehicleCommand::SetHome(HomeRequest::Current) => {
+                let p = self.vehicle.status().estimate.p_ned;
+                self.home = self.origin.from_ned(&p);
+                CommandResult::Accepted
+            }
+            VehicleCommand::SetHome(HomeRequest::At(g)) => {
+                self.home = g;
+                CommandResult::Accepted
+            }
+            VehicleCommand::Reposition { .. } | VehicleCommand::ChangeSpeed { .. } => {
+                CommandResult::Unsupported
+            }
+            VehicleCommand::Reboot | VehicleCommand::Shutdown => {
+                CommandResult::Denied("reboot and shutdown are not available in flight software")
+            }
+        }
+    }
+
+    fn offboard_setpoint(&mut self, now_us: u64, sp: OffboardSetpoint) {
+        match sp {
+            OffboardSetpoint::Trajectory(t) => self.vehicle.set_position_target(
+                now_us,
+                PositionTarget {
+                    p_ned: t.position_ned,
+                    v_ned: t.velocity_ned,
+                    a_ned: t.accel_ned,
+                    yaw_rad: t.yaw_rad,
+                    yaw_rate_radps: t.yaw_rate_rad_s,
+                },
+            ),
+            OffboardSetpoint::Attitude(a) => {
+                let omega = a.has_body_rates().then(|| {
+                    Vector3::new(
+                        a.body_rate_frd[0].unwrap_or(0.0),
+                        a.body_rate_frd[1].unwrap_or(0.0),
+                        a.body_rate_frd[2].unwrap_or(0.0),
+                    )
+                });
+                self.vehicle.set_attitude_target(
+                    now_us,
+                    AttitudeTarget { q_ned_frd: a.q_ned_frd, omega_frd: omega, thrust_body: a.thrust_frd },
+                );
+            }
+            OffboardSetpoint::Pose(p) => {
+                let cur = self.vehicle.status().reference;
+                let mut r = PoseReference {
+                    p_ned: p.position_ned.unwrap_or(cur.p_ned),
+                    v_ned: p.velocity_ned.unwrap_or_else(Vector3::zeros),
+                    a_ned: p.accel_ned.unwrap_or_else(Vector3::zeros),
+                    q_ned_frd: p.q_ned_frd.unwrap_or(cur.q_ned_frd),
+                    omega_frd: p.omega_frd.unwrap_or_else(Vector3::zeros),
+                    omega_dot_frd: Vector3::zeros(),
+                };
+                // The sender stamps the reference with the vehicle time it is for; bridge the
+                // link latency (or the sender's lookahead) by extrapolating along its own
+                // derivatives, at most 0.2 s either way.
+                if let Some(t_ms) = p.time_boot_ms {
+                    let dt = ((now_us as f64 * 1e-3) - f64::from(t_ms)) * 1e-3;
+                    let dt = if dt.abs() <= 0.2 { dt } else { 0.0 };
+                    r.p_ned += r.v_ned * dt + r.a_ned * (0.5 * dt * dt);
+                    r.v_ned += r.a_ned * dt;
+                    r.q_ned_frd *= UnitQuaternion::from_scaled_axis(r.omega_frd * dt);
+                }
+                self.vehicle.set_pose_target(now_us, r);
+            }
+        }
+    }
+
+    fn mission_updated(&mut self, items: &[MissionItem]) -> bool {
+        match self.nav_items(items) {
+            Some(nav) => {
+                self.vehicle.load_mission(nav);
+                self.mission_items = items.to_vec();
+                self.reached_count = 0;
+                self.last_reached = None;
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn mission_set_current(&mut self, seq: u16) -> bool {
+        self.vehicle.set_mission_current(usize::from(seq))
+    }
+
+    fn param_changed(&mut self, params: &ParamStore, name: &str) {
+        let (cfg, refused) = params_map::vehicle_config(params);
+        self.vehicle.set_config(cfg);
+        if name == "CA_FAILED_MASK" {
+            self.apply_failed_mask(params);
+        }
+        for r in refused {
+            self.say(Severity::Warning, format!("{r}: value refused, default kept"));
+        }
+    }
+
+    fn gcs_heartbeat(&mut self, now_us: u64) {
+        self.vehicle.gcs_heartbeat(now_us);
+    }
+
+    fn next_status_text(&mut self) -> Option<StatusText> {
+        self.texts.pop_front()
+    }
+}
+
+impl Runtime {
+    /// Apply `CA_FAILED_MASK` (bit i = rotor i+1 failed) to the allocation.
+    pub fn apply_failed_mask(&mut self, params: &ParamStore) {
+        let mask = params.get_i32("CA_FAILED_MASK").unwrap_or(0);
+        let rotor = (0..6).find(|i| mask & (1 << i) != 0);
+        if !self.vehicle.set_failed_rotor(rotor) {
+            self.say(Severity::Error, "rotor failure configuration infeasible");
+        }
+    }
+}
+
+/// Loop statistics printed on exit.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RunStats {
+    /// Control ticks run.
+    pub ticks: u64,
+    /// Sim time at the end [µs].
+    pub sim_time_us: u64,
+    /// Wall time [s].
+    pub wall_s: f64,
+}
+
+/// The lockstep loop until `stop()` says so. Plant loss disarms and reconnects.
+pub fn run(
+    runtime: &mut Runtime,
+    links: &mut GcsServer,
+    plant: &mut PlantLink,
+    control_period: Duration,
+    stop: &dyn Fn() -> bool,
+) -> RunStats {
+    let wall0 = Instant::now();
+    let mut stats = RunStats::default();
+    while !stop() {
+        match plant.recv_frame() {
+            Ok(inputs) => {
+                let now_us = inputs.imu.time_us;
+                let t0 = Instant::now();
+                links.poll(now_us, runtime);
+                let out = runtime.step(now_us, &inputs);
+                if let Err(e) = plant.send_actuators(now_us, &out) {
+                    runtime.say(Severity::Error, format!("plant link: {e}"));
+                }
+                if t0.elapsed() > control_period {
+                    runtime.deadline_misses += 1;
+                }
+                stats.ticks += 1;
+                stats.sim_time_us = now_us;
+            }
+            Err(PlantError::InvalidFrame { time_us }) => {
+                // Refused sensors: count the dropout and answer with the last outputs so the
+                // lockstep goes on; the estimator times out on its own if it persists.
+                runtime.vehicle.sensor_dropout();
+                let out = runtime.vehicle.status().outputs;
+                let _ = plant.send_actuators(time_us, &out);
+            }
+            Err(PlantError::Timeout) => {}
+            Err(e) => {
+                eprintln!("airball-autopilot: plant link lost ({e}); disarming and reconnecting");
+                runtime.vehicle.plant_lost();
+                runtime.say(Severity::Critical, "Plant link lost");
+                while !stop() {
+                    match plant.reconnect() {
+                        Ok(()) => break,
+                        Err(e) => {
+                            eprintln!("airball-autopilot: reconnect failed: {e}");
+                            std::thread::sleep(Duration::from_millis(200));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    stats.wall_s = wall0.elapsed().as_secs_f64();
+    stats
+}

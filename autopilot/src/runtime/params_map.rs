@@ -1,0 +1,96 @@
+//! Parameters → the loop's configuration. The controller, allocation and estimator own their
+//! tunables' names and ranges (`SMC_PARAMS`, `ALLOCATOR_PARAMS`, `estimator::PARAMS`); the
+//! registry serves them on the wire; this module copies values across on start and on every
+//! PARAM_SET. A value the owner refuses keeps the owner's default (and is reported).
+
+use crate::allocation::ALLOCATOR_PARAMS;
+use crate::commander::FailsafeAction;
+use crate::control::SMC_PARAMS;
+use crate::estimator;
+use crate::params::ParamStore;
+use crate::vehicle::VehicleConfig;
+
+/// Build the loop configuration from the parameter store; returns the names refused.
+pub fn vehicle_config(store: &ParamStore) -> (VehicleConfig, Vec<&'static str>) {
+    let mut cfg = VehicleConfig::default();
+    let mut refused = Vec::new();
+    for s in SMC_PARAMS.iter() {
+        if let Some(v) = store.get(s.name).map(|v| v.as_f64())
+            && cfg.smc.set(s.name, v).is_err()
+        {
+            refused.push(s.name);
+        }
+    }
+    for s in ALLOCATOR_PARAMS.iter() {
+        if let Some(v) = store.get(s.name).map(|v| v.as_f64())
+            && cfg.allocator.set(s.name, v).is_err()
+        {
+            refused.push(s.name);
+        }
+    }
+    for s in estimator::PARAMS {
+        if let Some(v) = store.get(s.name).map(|v| v.as_f64())
+            && cfg.estimator.set(s.name, v).is_err()
+        {
+            refused.push(s.name);
+        }
+    }
+    let us = |name: &str, fallback_s: f64| (store.f64_or(name, fallback_s).max(0.0) * 1e6) as u64;
+    let c = &mut cfg.commander;
+    c.offboard_loss_timeout_us = us("COM_OF_LOSS_T", 1.0);
+    c.offboard_loss_action =
+        FailsafeAction::from_px4_obl_act(store.get_i32("COM_OBL_RC_ACT").unwrap_or(0));
+    c.gcs_loss_timeout_us = us("COM_DL_LOSS_T", 10.0);
+    c.gcs_loss_action = FailsafeAction::from_px4_dll_act(store.get_i32("NAV_DLL_ACT").unwrap_or(0));
+    c.disarm_after_land_us = us("COM_DISARM_LAND", 2.0);
+    c.disarm_preflight_us = us("COM_DISARM_PRFLT", 10.0);
+    c.takeoff_alt_m = store.f64_or("MIS_TAKEOFF_ALT", 2.5);
+    let g = &mut cfg.guidance;
+    g.takeoff_alt_m = c.takeoff_alt_m;
+    g.takeoff_speed_mps = store.f64_or("MPC_TKO_SPEED", g.takeoff_speed_mps);
+    g.land_speed_mps = store.f64_or("MPC_LAND_SPEED", g.land_speed_mps);
+    g.acceptance_radius_m = store.f64_or("NAV_ACC_RAD", g.acceptance_radius_m);
+    g.smoother.max_speed_mps = store.f64_or("MPC_XY_CRUISE", g.smoother.max_speed_mps);
+    g.smoother.max_accel_mps2 = store.f64_or("MPC_ACC_HOR_MAX", g.smoother.max_accel_mps2);
+    (cfg, refused)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::ParamStore;
+
+    /// Every tunable the stages define is a parameter, and the registry's default is the
+    /// stage's own default: one source of truth, checked.
+    #[test]
+    fn every_stage_tunable_is_a_parameter_with_the_same_default() {
+        let store = ParamStore::new();
+        let d = VehicleConfig::default();
+        let mut missing = vec![];
+        let mut differ = vec![];
+        let check = |name: &'static str, default: f64, missing: &mut Vec<_>, differ: &mut Vec<_>| {
+            match store.get(name) {
+                None => missing.push(name),
+                Some(v) => {
+                    let v = v.as_f64();
+                    if (v - default).abs() > 1e-6 * default.abs().max(1e-6) {
+                        differ.push((name, v, default));
+                    }
+                }
+            }
+        };
+        for s in SMC_PARAMS.iter() {
+            check(s.name, d.smc.get(s.name).expect("smc"), &mut missing, &mut differ);
+        }
+        for s in ALLOCATOR_PARAMS.iter() {
+            check(s.name, d.allocator.get(s.name).expect("alloc"), &mut missing, &mut differ);
+        }
+        for s in estimator::PARAMS {
+            check(s.name, (s.get)(&d.estimator), &mut missing, &mut differ);
+        }
+        assert!(missing.is_empty(), "not in the parameter registry: {missing:?}");
+        assert!(differ.is_empty(), "registry defaults differ from the stage defaults: {differ:?}");
+        let (_, refused) = vehicle_config(&store);
+        assert!(refused.is_empty(), "{refused:?}");
+    }
+}

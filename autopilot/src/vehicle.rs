@@ -1,0 +1,317 @@
+//! The vehicle loop: one synchronous, allocation-free step per control tick, in stage order
+//! (links → commander → setpoints → estimator → controller → allocation → outputs).
+//!
+//! Everything the step reads comes in through its arguments or `self`: the clock is the
+//! plant's (`now_us` from HIL_SENSOR, sim time in SITL), so the same code runs in lockstep
+//! with `airball-sitl`, in the in-process closed-loop tests and on hardware I/O. The links
+//! stage happens before [`Vehicle::step`]: the MAVLink server calls the request methods
+//! ([`Vehicle::request`], [`Vehicle::set_position_target`], ...) as messages arrive.
+
+use crate::allocation::{Allocation, Allocator, AllocatorConfig};
+use crate::commander::{Commander, CommanderConfig, Context, Event, FlightMode, Refusal, Request};
+use crate::control::{SmcConfig, SmcController, SmcStatus};
+use crate::estimator::{Estimator, EstimatorConfig};
+use crate::guidance::land_detector::{LandDetector, LandDetectorConfig};
+use crate::guidance::mission_exec::NavItem;
+use crate::guidance::offboard::{AttitudeTarget, OffboardInputs, PositionTarget, Stamped};
+use crate::guidance::{Guidance, GuidanceConfig, GuidanceStatus};
+use crate::model::VehicleModel;
+use crate::types::{ActuatorOutputs, Estimate, PoseReference, SensorInputs, Wrench};
+
+/// Every configuration of the loop (Copy; built from parameters).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VehicleConfig {
+    /// Nominal vehicle model.
+    pub model: VehicleModel,
+    /// Estimator noise and timing.
+    pub estimator: EstimatorConfig,
+    /// Commander timeouts and failsafe actions.
+    pub commander: CommanderConfig,
+    /// Setpoint shaping and mission acceptance.
+    pub guidance: GuidanceConfig,
+    /// Land detection.
+    pub land: LandDetectorConfig,
+    /// Sliding mode controller gains.
+    pub smc: SmcConfig,
+    /// Allocation tuning.
+    pub allocator: AllocatorConfig,
+}
+
+/// What the last tick did, for telemetry and logs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TickStatus {
+    /// Vehicle time of the tick [µs].
+    pub time_us: u64,
+    /// The estimate used.
+    pub estimate: Estimate,
+    /// The reference flown.
+    pub reference: PoseReference,
+    /// The controller's internals.
+    pub smc: SmcStatus,
+    /// The wrench commanded.
+    pub wrench: Wrench,
+    /// The allocation (None while disarmed).
+    pub allocation: Option<Allocation>,
+    /// The outputs sent.
+    pub outputs: ActuatorOutputs,
+    /// Guidance events (take-off done, mission item reached).
+    pub guidance: GuidanceStatus,
+    /// Land detector decision.
+    pub landed: bool,
+}
+
+/// Counters of refused or degraded input, for SYS_STATUS and STATUSTEXT.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VehicleCounters {
+    /// Ticks whose sensor frame was refused (dropout).
+    pub sensor_dropouts: u64,
+    /// Ticks with a non-monotonic clock (ignored).
+    pub clock_faults: u64,
+}
+
+/// The whole flight stack between the links and the plant.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    cfg: VehicleConfig,
+    estimator: Estimator,
+    commander: Commander,
+    guidance: Guidance,
+    land: LandDetector,
+    controller: SmcController,
+    allocator: Allocator,
+    offboard: OffboardInputs,
+    last_gcs_heartbeat_us: Option<u64>,
+    last_tick_us: Option<u64>,
+    status: TickStatus,
+    counters: VehicleCounters,
+    was_armed: bool,
+}
+
+impl Vehicle {
+    /// A disarmed vehicle.
+    pub fn new(cfg: VehicleConfig) -> Self {
+        let estimate = Estimate::initial();
+        Self {
+            cfg,
+            estimator: Estimator::new(cfg.estimator),
+            commander: Commander::new(cfg.commander),
+            guidance: Guidance::new(),
+            land: LandDetector::new(),
+            controller: SmcController::new(cfg.smc, cfg.model),
+            allocator: Allocator::new(cfg.model, cfg.allocator),
+            offboard: OffboardInputs {
+                timeout_us: cfg.commander.offboard_loss_timeout_us,
+                ..OffboardInputs::default()
+            },
+            last_gcs_heartbeat_us: None,
+            last_tick_us: None,
+            status: TickStatus {
+                time_us: 0,
+                estimate,
+                reference: PoseReference::hold(estimate.p_ned, estimate.q_ned_frd),
+                smc: SmcStatus::off(),
+                wrench: Wrench::zero(),
+                allocation: None,
+                outputs: ActuatorOutputs::default(),
+                guidance: GuidanceStatus::default(),
+                landed: true,
+            },
+            counters: VehicleCounters::default(),
+            was_armed: false,
+        }
+    }
+
+    /// Apply new tunables (parameters changed); estimator state is kept.
+    pub fn set_config(&mut self, cfg: VehicleConfig) {
+        self.cfg = cfg;
+        self.commander.set_config(cfg.commander);
+        self.controller.set_config(cfg.smc);
+        self.allocator.set_config(cfg.allocator);
+        self.estimator.set_config(cfg.estimator);
+        self.offboard.timeout_us = cfg.commander.offboard_loss_timeout_us;
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &VehicleConfig {
+        &self.cfg
+    }
+
+    // --- links stage: requests from ground stations, APIs and tests -------------------------
+
+    /// A commander request (arm, mode, take-off, land, terminate).
+    pub fn request(&mut self, now_us: u64, req: Request) -> Result<(), Refusal> {
+        let ctx = self.context();
+        self.commander.request(now_us, req, &ctx)
+    }
+
+    /// A validated SET_POSITION_TARGET_LOCAL_NED.
+    pub fn set_position_target(&mut self, now_us: u64, t: PositionTarget) {
+        self.offboard.position = Some(Stamped { time_us: now_us, value: t });
+    }
+
+    /// A validated SET_ATTITUDE_TARGET.
+    pub fn set_attitude_target(&mut self, now_us: u64, t: AttitudeTarget) {
+        self.offboard.attitude = Some(Stamped { time_us: now_us, value: t });
+    }
+
+    /// A validated full pose (AIRBALL_POSE_SETPOINT), already extrapolated to `now_us`.
+    pub fn set_pose_target(&mut self, now_us: u64, r: PoseReference) {
+        self.offboard.pose = Some(Stamped { time_us: now_us, value: r });
+    }
+
+    /// A GCS heartbeat arrived (link-loss failsafe).
+    pub fn gcs_heartbeat(&mut self, now_us: u64) {
+        self.last_gcs_heartbeat_us = Some(now_us);
+    }
+
+    /// Replace the onboard mission (already converted to local NED).
+    pub fn load_mission(&mut self, items: Vec<NavItem>) {
+        self.guidance.mission().load(items);
+    }
+
+    /// Jump to mission item `seq`; false when out of range.
+    pub fn set_mission_current(&mut self, seq: usize) -> bool {
+        self.guidance.mission().set_current(seq)
+    }
+
+    /// Mark a rotor failed (allocation reconfigures) or clear it; false if infeasible.
+    pub fn set_failed_rotor(&mut self, rotor: Option<usize>) -> bool {
+        self.allocator.set_failed_rotor(rotor)
+    }
+
+    /// The plant link is lost: nothing can be controlled.
+    pub fn plant_lost(&mut self) {
+        self.commander.plant_lost();
+    }
+
+    // --- state for telemetry -----------------------------------------------------------------
+
+    /// Armed.
+    pub fn armed(&self) -> bool {
+        self.commander.armed()
+    }
+
+    /// Current mode.
+    pub fn mode(&self) -> FlightMode {
+        self.commander.mode()
+    }
+
+    /// Changes whenever the arm state or mode changes (HEARTBEAT on change).
+    pub fn generation(&self) -> u32 {
+        self.commander.generation()
+    }
+
+    /// The last tick's status.
+    pub fn status(&self) -> &TickStatus {
+        &self.status
+    }
+
+    /// Input counters.
+    pub fn counters(&self) -> VehicleCounters {
+        self.counters
+    }
+
+    /// Number of mission items loaded.
+    pub fn mission_len(&self) -> usize {
+        self.guidance.mission_ref().len()
+    }
+
+    /// Commander events since the last call (STATUSTEXT).
+    pub fn take_events(&mut self) -> impl Iterator<Item = Event> + '_ {
+        self.commander.take_events()
+    }
+
+    fn context(&self) -> Context {
+        let est = &self.status.estimate;
+        Context {
+            attitude_valid: est.attitude_valid,
+            position_valid: est.position_valid,
+            last_offboard_us: self.offboard.last_us(),
+            last_gcs_heartbeat_us: self.last_gcs_heartbeat_us,
+            landed: self.status.landed,
+            takeoff_done: self.status.guidance.takeoff_done,
+            mission_done: self.status.guidance.mission_done,
+            mission_available: !self.guidance.mission_ref().is_empty(),
+        }
+    }
+
+    // --- the loop ------------------------------------------------------------------------------
+
+    /// A sensor frame was refused by the plant link: count it, keep flying on the last
+    /// estimate's prediction (the estimator times out validity on its own).
+    pub fn sensor_dropout(&mut self) {
+        self.counters.sensor_dropouts += 1;
+    }
+
+    /// One control tick at vehicle time `now_us` with this tick's sensor inputs.
+    pub fn step(&mut self, now_us: u64, inputs: &SensorInputs) -> ActuatorOutputs {
+        let dt_s = match self.last_tick_us {
+            Some(t) if now_us > t => (now_us - t) as f64 * 1e-6,
+            Some(_) => {
+                self.counters.clock_faults += 1;
+                return self.status.outputs;
+            }
+            None => 0.004,
+        };
+        self.last_tick_us = Some(now_us);
+
+        // commander
+        let ctx = self.context();
+        self.commander.update(now_us, &ctx);
+        let armed = self.commander.armed();
+        if armed && !self.was_armed {
+            self.guidance.set_ground(&self.status.estimate);
+            self.controller.reset();
+        }
+        self.was_armed = armed;
+
+        // setpoints
+        let (reference, guidance) = self.guidance.update(
+            &self.cfg.guidance,
+            now_us,
+            self.commander.mode(),
+            self.commander.takeoff_target_m(),
+            &self.status.estimate,
+            &self.offboard,
+            dt_s,
+        );
+
+        // estimator
+        let estimate = self.estimator.update(inputs);
+        let landed = self.land.update(
+            &self.cfg.land,
+            now_us,
+            &estimate,
+            armed,
+            self.guidance.ground_z_ned(),
+        );
+
+        // controller, allocation, outputs
+        let (wrench, smc, allocation, outputs) = if armed {
+            let (wrench, smc) = self.controller.update(&reference, &estimate, dt_s);
+            let measured = inputs.actuators.map(|a| a.shaft_rad);
+            let allocation = self.allocator.allocate(&wrench, measured.as_ref(), dt_s);
+            self.controller.note_allocation(&allocation.feedback());
+            (wrench, smc, Some(allocation), allocation.to_outputs(true))
+        } else {
+            // Disarmed: the reference follows the vehicle so arming starts from where it is.
+            self.guidance.track_estimate(&estimate);
+            self.controller.reset();
+            let shafts = inputs.actuators.map(|a| a.shaft_rad).unwrap_or([0.0; 6]);
+            self.allocator.reset(&shafts);
+            (Wrench::zero(), SmcStatus::off(), None, ActuatorOutputs::default())
+        };
+        self.status = TickStatus {
+            time_us: now_us,
+            estimate,
+            reference,
+            smc,
+            wrench,
+            allocation,
+            outputs,
+            guidance,
+            landed,
+        };
+        outputs
+    }
+}
