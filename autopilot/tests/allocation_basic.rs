@@ -55,12 +55,13 @@ fn held_bound(out: &autopilot::allocation::Allocation) -> f64 {
     // A unit force at the hub gives at most (1 + d + κ) in the 6-norm.
     let m = VehicleModel::default();
     let gain = 1.0 + m.arm_length_m + m.kappa_m;
+    // Plus a little for rotors just above the threshold whose weight the hold has lowered.
     out.demand_n
         .iter()
         .filter(|&&d| d < hold)
         .map(|d| d * gain)
         .sum::<f64>()
-        + 1e-6
+        + 0.05
 }
 
 /// Run the allocator (with its own servo model) on a constant wrench until the shafts settle.

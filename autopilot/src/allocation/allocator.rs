@@ -18,7 +18,7 @@ use nalgebra::{Cholesky, Matrix6, U6, Vector6};
 
 use super::config::AllocatorConfig;
 use super::effectiveness::{Effectiveness, PinvTable, PseudoInverse, VirtualInputs, effectiveness};
-use super::shaft::{Phase, ShaftState, alignment_weight, choose_branch, wrap_pi};
+use super::shaft::{Phase, ShaftState, alignment_weight_cos, choose_branch, wrap_pi};
 use super::{Allocation, saturation};
 use crate::model::VehicleModel;
 use crate::types::{ROTORS, Wrench};
@@ -26,13 +26,13 @@ use crate::types::{ROTORS, Wrench};
 /// The control allocator for the six tilting rotors.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Allocator {
-    model: VehicleModel,
-    cfg: AllocatorConfig,
-    a: Effectiveness,
+    pub(super) model: VehicleModel,
+    pub(super) cfg: AllocatorConfig,
+    pub(super) a: Effectiveness,
     gram: [Matrix6<f64>; ROTORS],
-    table: PinvTable,
-    failed: Option<usize>,
-    shafts: [ShaftState; ROTORS],
+    pub(super) table: PinvTable,
+    pub(super) failed: Option<usize>,
+    pub(super) shafts: [ShaftState; ROTORS],
 }
 
 fn finite_wrench(w: &Wrench) -> bool {
@@ -43,10 +43,10 @@ fn finite_wrench(w: &Wrench) -> bool {
 }
 
 /// The rotor on the opposite arm (same arm axis, same thrust plane): 1↔3, 2↔4, 5↔6.
-const OPPOSITE: [usize; ROTORS] = [2, 3, 0, 1, 5, 4];
+pub(super) const OPPOSITE: [usize; ROTORS] = [2, 3, 0, 1, 5, 4];
 
 /// The wrench as the 6-vector [F; M].
-fn wrench6(w: &Wrench) -> Vector6<f64> {
+pub(super) fn wrench6(w: &Wrench) -> Vector6<f64> {
     Vector6::new(
         w.force_frd.x,
         w.force_frd.y,
@@ -55,6 +55,13 @@ fn wrench6(w: &Wrench) -> Vector6<f64> {
         w.torque_frd.y,
         w.torque_frd.z,
     )
+}
+
+/// √(a² + b²) without `hypot`'s overflow care (several times slower; the inputs are forces,
+/// and an overflow to ∞ is handled like any oversized demand).
+#[inline]
+pub(super) fn norm2(a: f64, b: f64) -> f64 {
+    (a * a + b * b).sqrt()
 }
 
 /// Largest α ∈ [0, 1] with |a + α b| ≤ r, given |a| ≤ r (2-D vectors).
@@ -78,7 +85,7 @@ fn max_scale(a: (f64, f64), b: (f64, f64), r: f64) -> f64 {
 /// The linear solver of one tick: the precomputed A⁺, or the weighted normal equations.
 // Both variants live on the stack for one tick; boxing the larger one would allocate.
 #[allow(clippy::large_enum_variant)]
-enum Solver {
+pub(super) enum Solver {
     Pinv(PseudoInverse),
     Weighted {
         chol: Cholesky<f64, U6>,
@@ -89,7 +96,11 @@ enum Solver {
 impl Solver {
     /// u = C Aᵀ λ with (A C Aᵀ) λ = w, and the direction vector z = Aᵀ λ (u_i = c_i z_i, so z
     /// stays defined for rotors of small weight).
-    fn solve(&self, a: &Effectiveness, w: &Vector6<f64>) -> (VirtualInputs, VirtualInputs) {
+    pub(super) fn solve(
+        &self,
+        a: &Effectiveness,
+        w: &Vector6<f64>,
+    ) -> (VirtualInputs, VirtualInputs) {
         match self {
             Solver::Pinv(p) => {
                 let u = p * w;
@@ -152,7 +163,7 @@ impl Allocator {
         &self.a
     }
 
-    fn failed_mask(&self) -> u8 {
+    pub(super) fn failed_mask(&self) -> u8 {
         self.failed.map_or(0, |i| 1u8 << i)
     }
 
@@ -218,7 +229,7 @@ impl Allocator {
     /// The solver for weights `c` (zero for a failed rotor): the precomputed A⁺ when all
     /// weights are one, else a Cholesky factor of A C Aᵀ; `None` if that is not positive
     /// definite.
-    fn solver(&self, c: &[f64; ROTORS]) -> Option<Solver> {
+    pub(super) fn solver(&self, c: &[f64; ROTORS]) -> Option<Solver> {
         let unweighted = c
             .iter()
             .enumerate()
@@ -306,20 +317,28 @@ impl Allocator {
         };
         let zn_f = p_nom.fixed_columns::<3>(0) * commanded.force_frd;
         let zn_m = p_nom.fixed_columns::<3>(3) * commanded.torque_frd;
+        // Shaft directions (cos δ, sin δ), for the weights and the thrust projection.
+        let dirs = ref_rad.map(|a| {
+            let (sn, cs) = a.sin_cos();
+            (cs, sn)
+        });
+        let (cos_full, cos_zero) = (cfg.align_full_rad.cos(), cfg.align_zero_rad.cos());
+        let align = |cos_mis: f64| {
+            if min_w < 1.0 {
+                alignment_weight_cos(cos_mis, cos_full, cos_zero, min_w)
+            } else {
+                1.0
+            }
+        };
         let mut c = [1.0; ROTORS];
         for (i, s) in self.shafts.iter().enumerate() {
             let (nc, ns) = (zn_f[2 * i] + zn_m[2 * i], zn_f[2 * i + 1] + zn_m[2 * i + 1]);
-            let align = |mis: f64| {
-                if min_w < 1.0 {
-                    alignment_weight(mis, cfg.align_full_rad, cfg.align_zero_rad, min_w)
-                } else {
-                    1.0
-                }
-            };
+            let demand = norm2(nc, ns);
             c[i] = match s.phase {
                 _ if self.failed == Some(i) => 0.0,
-                Phase::Active if nc.hypot(ns) < cfg.hold_thrust_n => 1.0,
-                Phase::Active => align(wrap_pi(ns.atan2(nc) - ref_rad[i])),
+                Phase::Active if demand < cfg.hold_thrust_n => 1.0,
+                // cos of the angle between the shaft and the unweighted direction.
+                Phase::Active => align((nc * dirs[i].0 + ns * dirs[i].1) / demand),
                 Phase::FadeOut => {
                     let fade = if cfg.unwind_ramp_s > 0.0 {
                         s.phase_time_s / cfg.unwind_ramp_s
@@ -328,7 +347,11 @@ impl Allocator {
                     };
                     (1.0 - fade).clamp(min_w, 1.0)
                 }
-                Phase::Unwinding => align(s.target_rad - ref_rad[i]),
+                // Continuous distance: a shaft a full turn away is not aligned.
+                Phase::Unwinding => {
+                    let d = s.target_rad - ref_rad[i];
+                    if d.abs() > PI { min_w } else { align(d.cos()) }
+                }
             };
         }
 
@@ -355,7 +378,7 @@ impl Allocator {
         let (u_m, z_m) = solver.solve(&self.a, &w_m);
         let mut torque_scale = 1.0f64;
         for i in 0..ROTORS {
-            let n = u_m[2 * i].hypot(u_m[2 * i + 1]);
+            let n = norm2(u_m[2 * i], u_m[2 * i + 1]);
             if n > f_max {
                 torque_scale = torque_scale.min(f_max / n);
             }
@@ -421,14 +444,14 @@ impl Allocator {
             let (uc, us) = (u[2 * i], u[2 * i + 1]);
             let (zc, zs) = (z[2 * i], z[2 * i + 1]);
             // The target direction is z's; its size decides hold versus track.
-            let useful = zc.hypot(zs);
-            out.demand_n[i] = uc.hypot(us);
+            let useful = norm2(zc, zs);
+            out.demand_n[i] = norm2(uc, us);
             if self.failed == Some(i) || s.phase == Phase::FadeOut {
                 // Failed: leave the shaft. Fading out: stay on the branch until out.
             } else if s.phase == Phase::Unwinding {
                 // Its direction in the allocation that includes it.
                 let (nc, ns) = (z_in[2 * i], z_in[2 * i + 1]);
-                if nc.hypot(ns) > cfg.hold_thrust_n {
+                if norm2(nc, ns) > cfg.hold_thrust_n {
                     let raw = ns.atan2(nc);
                     s.target_rad = if s.phase_time_s <= dt {
                         // First unwinding tick: the branch of the demand nearest zero.
@@ -461,11 +484,16 @@ impl Allocator {
             if dt > 0.0 {
                 // Low-passed target rate (20 ms), reset on branch jumps.
                 let rate = (s.target_rad - old_target) / dt;
-                s.target_rate_rad_s = if (s.target_rad - old_target).abs() > 0.35 {
-                    0.0
-                } else {
-                    s.target_rate_rad_s + (rate - s.target_rate_rad_s) * (dt / (dt + 0.02))
-                };
+                let filtered =
+                    s.target_rate_rad_s + (rate - s.target_rate_rad_s) * (dt / (dt + 0.02));
+                // Flushed to zero when tiny: a decaying filter state turns subnormal in hover,
+                // and subnormal arithmetic is ~100× slower.
+                s.target_rate_rad_s =
+                    if (s.target_rad - old_target).abs() > 0.35 || filtered.abs() < 1e-9 {
+                        0.0
+                    } else {
+                        filtered
+                    };
             }
             // Servo lead: a first-order servo commanded δ_t + τ δ̇_t follows δ_t without lag;
             // the lead is only used while tracking (not across branch jumps) and is bounded.
@@ -486,10 +514,6 @@ impl Allocator {
         // 4. Thrust along the actual shafts; the part a misaligned shaft cannot give (and the
         //    sideways push it gives instead) is handed to the others by residual passes with
         //    the same solver.
-        let dirs = ref_rad.map(|a| {
-            let (sn, cs) = a.sin_cos();
-            (cs, sn)
-        });
         let u_ach = self.project(
             &solver,
             &u,
@@ -520,7 +544,7 @@ impl Allocator {
     /// Thrusts f_i = clamp(u_iᵀ n_i, 0, f_max) along the shaft directions `dirs` (cos, sin),
     /// then `passes` times: solve for the wrench still missing and project again. Returns the
     /// achieved virtual inputs; thrusts go to `thrust_n`.
-    fn project(
+    pub(super) fn project(
         &self,
         solver: &Solver,
         u: &VirtualInputs,
@@ -574,104 +598,6 @@ impl Allocator {
             force_scale: 0.0,
             torque_scale: 0.0,
             saturation: flags | saturation::TORQUE_REDUCED | saturation::FORCE_REDUCED,
-        }
-    }
-
-    /// Fade out a rotor whose shaft is past the unwind angle when the others can take
-    /// their share now: at most two rotors out of the allocation (failed or unwinding), the
-    /// peak thrust within the load limit, and the wrench the allocation would achieve with the
-    /// candidates at minimum weight (current weights and shaft angles for the rest, one
-    /// residual pass) within a tolerance that grows as the shaft nears its travel limit
-    /// (5 % of |w| at the unwind angle, 100 % at the limit: unwinding late beats a forced
-    /// 360° swing at the limit).
-    fn maybe_start_unwind(&mut self, commanded: &Wrench, ref_rad: &[f64; ROTORS]) {
-        let mut want = 0u8;
-        let mut urgency = 0.0f64;
-        let soft = (self.model.servo.travel_rad - self.cfg.travel_margin_rad).max(PI);
-        let start = self.cfg.unwind_start_rad;
-        for (i, s) in self.shafts.iter().enumerate() {
-            let u = ((ref_rad[i].abs() - start) / (soft - start).max(1e-3)).clamp(0.0, 1.0);
-            // The rotor on the opposite arm turns in the same plane and covers for this one:
-            // do not unwind both at once unless this one is running out of travel.
-            let partner = OPPOSITE[i];
-            let partner_out =
-                self.failed == Some(partner) || self.shafts[partner].phase != Phase::Active;
-            if self.failed != Some(i)
-                && s.phase == Phase::Active
-                && (!partner_out || u > 0.6)
-                && ref_rad[i].abs() > start
-                && s.target_rad.abs() > start
-            {
-                want |= 1 << i;
-                urgency = urgency.max(u);
-            }
-        }
-        if want == 0 {
-            return;
-        }
-        let busy = self
-            .shafts
-            .iter()
-            .enumerate()
-            .filter(|(i, s)| s.phase != Phase::Active && want & (1 << i) == 0)
-            .fold(self.failed_mask(), |m, (i, _)| m | (1 << i));
-        let f_max = self.model.motor.max_thrust_n;
-        let w6 = wrench6(commanded);
-        let tolerance = (0.05 + 0.95 * urgency * urgency) * w6.norm().max(1.0);
-        let dirs = ref_rad.map(|a| {
-            let (sn, cs) = a.sin_cos();
-            (cs, sn)
-        });
-        // One rotor at a time, the one nearest its limit first.
-        let mut candidates = [0u8; ROTORS + 1];
-        let mut n = 0;
-        let mut left = want;
-        while left != 0 {
-            let mut best = 0usize;
-            let mut best_abs = -1.0;
-            for (i, r) in ref_rad.iter().enumerate() {
-                if left & (1 << i) != 0 && r.abs() > best_abs {
-                    best = i;
-                    best_abs = r.abs();
-                }
-            }
-            candidates[n] = 1 << best;
-            n += 1;
-            left &= !(1 << best);
-        }
-        let min_w = self.cfg.min_weight.clamp(1e-3, 1.0);
-        for &set in candidates.iter().take(n) {
-            let mask = busy | set;
-            if mask.count_ones() > 2 || self.table.get(mask).is_none() {
-                continue;
-            }
-            let mut c = self.shafts.map(|s| s.weight);
-            for (i, ci) in c.iter_mut().enumerate() {
-                if set & (1 << i) != 0 {
-                    *ci = min_w;
-                }
-            }
-            let Some(solver) = self.solver(&c) else {
-                continue;
-            };
-            let (u, _) = solver.solve(&self.a, &w6);
-            let peak = (0..ROTORS)
-                .map(|k| u[2 * k].hypot(u[2 * k + 1]))
-                .fold(0.0, f64::max);
-            if peak > self.cfg.unwind_max_load * f_max {
-                continue;
-            }
-            let mut thrust = [0.0; ROTORS];
-            let u_ach = self.project(&solver, &u, &w6, &dirs, 1, &mut thrust);
-            let err = (w6 - self.a * u_ach).norm();
-            if err <= tolerance {
-                for (i, s) in self.shafts.iter_mut().enumerate() {
-                    if set & (1 << i) != 0 {
-                        s.enter(Phase::FadeOut);
-                    }
-                }
-                return;
-            }
         }
     }
 }

@@ -4,23 +4,41 @@
 //! `ActuatorEffectivenessTiltingMultirotor`): a constant 6×12 effectiveness matrix computed from
 //! the geometry ([`effectiveness`]), u = A⁺ w, f_i = ‖u_i‖, δ_i = atan2(u_i,s, u_i,c).
 //!
-//! Stage 2, the physical part ([`Allocator::allocate`]), which handles the failure modes listed
-//! in control_literature §1.1 "What fails" and §4.4:
-//! - saturation with attitude priority: the torque part of u is kept (scaled only if it alone
-//!   exceeds a rotor's maximum), then the force part is scaled by the exact largest factor that
-//!   keeps every rotor within f_max;
-//! - the shaft angle is held when a rotor's demand is near zero (atan2 singularity);
-//! - the target angle is the branch nearest the previous one within the travel limit, with
-//!   ties on 180° reversals going to the smaller |δ|;
-//! - a rotor past the unwind angle (same-direction flips add 360° each) is faded out of the
-//!   allocation through the null space (the other rotors take its share exactly; precomputed
-//!   pseudo-inverses with its columns removed), its shaft swings back toward zero, and it fades
-//!   back in once aligned: the ±360° cable wrap is never reached and the wrench stays whole;
-//! - a servo model (first order + rate limit, exact step) predicts the shaft angle when no
-//!   measurement is given, and the command step from the current angle is limited;
-//! - thrust is commanded along the *actual* shaft direction, f_cmd = max(0, u_iᵀ n_i(δ_meas)),
-//!   and the achieved wrench and saturation flags are reported for the controller's anti-windup;
-//! - one failed rotor: its columns are dropped (precomputed 6×10 pseudo-inverse).
+//! Stage 2, the physical part ([`Allocator::allocate`]), for the failure modes of
+//! control_literature §1.1 "What fails" and §4.4:
+//! - **alignment weighting**: each rotor's share is weighted by how well its shaft points along
+//!   its unweighted direction, u = C Aᵀ(A C Aᵀ)⁻¹ w (exact, precomputed per-rotor Gram
+//!   matrices, one 6×6 Cholesky). A shaft swinging through a 180° reversal (its demand passed
+//!   through zero, the atan2 singularity) or unwinding hands its share to the others instead
+//!   of pushing the wrong way. With all shafts aligned the precomputed A⁺ is used as is;
+//! - **attitude-priority saturation**: the torque part of u is kept (scaled only if it alone
+//!   exceeds a rotor's maximum), then the force part is scaled by the exact largest factor
+//!   that keeps every rotor within f_max;
+//! - **hold** the shaft angle when a rotor's demand is near zero;
+//! - **branches**: the target angle is the branch nearest the previous one within the travel
+//!   limit, with ties on 180° reversals going to the smaller |δ|;
+//! - **null-space unwind**: a rotor past the unwind angle (same-direction flips add 360° each)
+//!   is faded out of the allocation when the others can take its share. The start is checked
+//!   by predicting the achieved wrench, and the opposite-arm partner must be in. Its shaft then
+//!   swings one turn back toward zero and it fades in as it aligns. Opposite-arm pairs unwind
+//!   together, which keeps the remaining allocation symmetric. The ±360° cable wrap is never
+//!   reached;
+//! - **servo awareness**: a servo model (first order + rate limit, exact step) predicts the
+//!   shaft angles when no measurement is given, the command step is limited, and a rate lead
+//!   τ·δ̇ removes the steady tracking lag;
+//! - **thrust along the actual shaft**, f_cmd = max(0, u_iᵀ n_i(δ_meas)), followed by residual
+//!   passes that hand the part a misaligned shaft cannot give to the others; the achieved
+//!   wrench and the saturation flags go back to the controller (anti-windup);
+//! - **one failed rotor**: its columns are dropped (6×10 pseudo-inverse, precomputed).
+//!
+//! Limits (measured in `tests/allocation_flips.rs` and `tests/smc_closed_loop.rs`, 300°/s
+//! servos): continuous flips at 45°/s about any axis keep the wrench within 1–2 % RMS and fly
+//! within millimetres and tenths of a degree. At 90°/s the unwinds overlap the 180° reversals:
+//! about body axes tracking degrades to centimetres and several degrees but stays controlled;
+//! about oblique axes the wrench error (≈ 25 % RMS, peaks near 100 %) is beyond what the
+//! controller can absorb. The travel limit holds in every case. Faster flips need the
+//! rate-aware differential/QP allocation of control_literature §6 (Cuniato 2024, MOMAV 2025)
+//! or faster servos.
 //!
 //! Pure: no I/O, no clock reads, no heap allocation in [`Allocator::allocate`].
 
@@ -28,6 +46,7 @@ mod allocator;
 pub mod config;
 pub mod effectiveness;
 pub mod shaft;
+mod unwind;
 
 pub use allocator::Allocator;
 pub use config::{ALLOCATOR_PARAMS, AllocatorConfig};

@@ -9,8 +9,8 @@
 //! Continuous same-direction rotation (flips about an arm) does accumulate; that is undone
 //! by the null-space unwind of [`super::Allocator`].
 //!
-//! [`alignment_weight`] maps the angle between a shaft and its target to the rotor's weight
-//! in the allocation: a swinging rotor hands its share to the others.
+//! [`alignment_weight_cos`] maps the angle between a shaft and its direction to the rotor's
+//! weight in the allocation: a swinging rotor hands its share to the others.
 
 use std::f64::consts::{PI, TAU};
 
@@ -54,28 +54,35 @@ impl ShaftState {
     }
 }
 
-/// Allocation weight of a rotor whose shaft is `misalignment_rad` from its target: 1 up to
-/// `full_rad`, `min_weight` from `zero_rad` on, a half-cosine blend between.
-pub fn alignment_weight(
-    misalignment_rad: f64,
-    full_rad: f64,
-    zero_rad: f64,
-    min_weight: f64,
-) -> f64 {
-    let m = misalignment_rad.abs();
-    if m.is_nan() || m <= full_rad {
+/// Nearest integer (ties away from zero) for the small whole-turn counts used here: a
+/// truncating cast, because `f64::round` is a library call on baseline x86-64. Saturates for
+/// huge values, 0 for NaN.
+#[inline]
+fn round_turns(y: f64) -> f64 {
+    if y >= 0.0 {
+        (y + 0.5) as i64 as f64
+    } else {
+        (y - 0.5) as i64 as f64
+    }
+}
+
+/// Allocation weight of a rotor from the cosine of the angle between its shaft and where it
+/// should point (a dot product, no trigonometry): 1 for cos ≥ `cos_full`, `min_weight` for
+/// cos ≤ `cos_zero`, a smoothstep in cos between.
+pub fn alignment_weight_cos(cos_mis: f64, cos_full: f64, cos_zero: f64, min_weight: f64) -> f64 {
+    if cos_mis.is_nan() || cos_mis >= cos_full {
         return 1.0;
     }
-    if m >= zero_rad || zero_rad <= full_rad {
+    if cos_mis <= cos_zero || cos_full <= cos_zero {
         return min_weight;
     }
-    let x = (m - full_rad) / (zero_rad - full_rad);
-    min_weight + (1.0 - min_weight) * 0.5 * (1.0 + (PI * x).cos())
+    let x = (cos_full - cos_mis) / (cos_full - cos_zero);
+    min_weight + (1.0 - min_weight) * (1.0 - x * x * (3.0 - 2.0 * x))
 }
 
 /// `x` shifted by whole turns into [−π, π].
 pub fn wrap_pi(x: f64) -> f64 {
-    x - TAU * (x / TAU).round()
+    x - TAU * round_turns(x / TAU)
 }
 
 /// The branch of direction `raw_rad` (any angle) to use, given the previous target: nearest to
@@ -90,7 +97,7 @@ pub fn choose_branch(
 ) -> (f64, bool) {
     let base = wrap_pi(raw_rad);
     // The unconstrained nearest branch.
-    let nearest = base + TAU * ((prev_rad - base) / TAU).round();
+    let nearest = base + TAU * round_turns((prev_rad - base) / TAU);
     let mut best = f64::NAN;
     let mut best_d = f64::INFINITY;
     for k in -2..=2 {
@@ -155,18 +162,19 @@ mod tests {
     }
 
     #[test]
-    fn weight_blends_monotonically() {
-        let (a0, a1, c) = (0.35, 1.57, 0.01);
-        assert_eq!(alignment_weight(0.0, a0, a1, c), 1.0);
-        assert_eq!(alignment_weight(-0.3, a0, a1, c), 1.0);
-        assert_eq!(alignment_weight(2.0, a0, a1, c), c);
+    fn cosine_weight_matches_the_angle_weight_at_the_ends_and_is_monotone() {
+        let (a0, a1, c) = (0.17f64, 0.79f64, 0.01);
+        let w = |m: f64| alignment_weight_cos(m.cos(), a0.cos(), a1.cos(), c);
+        assert_eq!(w(0.0), 1.0);
+        assert_eq!(w(0.1), 1.0);
+        assert_eq!(w(1.0), c);
+        assert_eq!(w(-2.5), c);
         let mut prev = 1.0;
         for k in 0..100 {
-            let w = alignment_weight(0.35 + 1.22 * f64::from(k) / 99.0, a0, a1, c);
-            assert!(w <= prev + 1e-12 && w >= c - 1e-12);
-            prev = w;
+            let v = w(a0 + (a1 - a0) * f64::from(k) / 99.0);
+            assert!(v <= prev + 1e-12 && v >= c - 1e-12);
+            prev = v;
         }
-        assert_eq!(alignment_weight(f64::NAN, a0, a1, c), 1.0);
     }
 
     #[test]

@@ -7,37 +7,44 @@
 //! stays inside it (Slotine & Li 1991, §7.2). The integral terms estimate constant
 //! disturbances (unmodelled CoG torque of the moving motor masses, body drag, κ mismatch).
 //!
-//! Tuning (defaults): the plant's 40/60 ms motor lag, 30 ms servo lag and the 4 ms tick set the
-//! attitude bandwidth: the attitude loop crossover sits near 2√(λ_R K_eff) ≈ 30 rad/s, where the
-//! motor lag alone costs about 50°–60° of phase; faster gains than these ring and then diverge
-//! in the closed-loop test `tests/smc_closed_loop.rs`, which models those lags.
+//! Tuning (defaults), from the closed-loop test `tests/smc_closed_loop.rs` (plant with the
+//! 40/60 ms motor lag, 30 ms / 300°/s servos, moving-mass CoG torque, gyroscopic torque,
+//! 10 % inertia and 3 % mass error, noise, one tick of estimate delay, 250 Hz):
+//! - position: λ = 6, K_eff = 5 + 1/0.5 = 7 → ω_n = √(λ K_eff) ≈ 6.5 rad/s;
+//! - attitude: λ = 12, K_eff = 12 + 3/0.5 = 18 → ω_n ≈ 14.7 rad/s;
+//! - integral gains put the slow closed-loop pole near 2–3 rad/s (s² + K_eff s + k_i).
+//!
+//! These stay stable with the motor and servo lags scaled by 2 (hover, steps, 85°
+//! manoeuvres, 360° flips). Attitude ω_n ≈ 18 rad/s (λ 16, K_eff 20) is slightly better at
+//! nominal lag but diverges at 1.5× lag, and ω_n ≈ 21 diverges at 1.5× in hover. The lag
+//! figures are estimates (DESIGN §7), so the defaults keep that margin.
 
 /// Sliding mode controller configuration. All gains per axis (isotropic).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmcConfig {
-    /// Position sliding-surface slope λ_p [1/s]: s_p = e_v + λ_p e_p. Default 5.
+    /// Position sliding-surface slope λ_p [1/s]: s_p = e_v + λ_p e_p. Default 6.
     pub pos_lambda: f64,
-    /// Position linear reaching gain K_p [1/s]. Default 4.
+    /// Position linear reaching gain K_p [1/s]. Default 5.
     pub pos_k: f64,
     /// Position switching gain k_p [m/s²] (robust term magnitude). Default 1.0.
     pub pos_ksw: f64,
     /// Position boundary layer Φ_p [m/s]. Default 0.5.
     pub pos_phi: f64,
-    /// Position disturbance-estimate gain [1/s²]: d̂̇_F = m k_i s_p. Default 4.
+    /// Position disturbance-estimate gain [1/s²]: d̂̇_F = m k_i s_p. Default 12.
     pub pos_ki: f64,
     /// Position disturbance-estimate limit [N] (per axis). Default 15 N (≈ 0.3 m g).
     pub pos_i_max_n: f64,
     /// Position error used for control is clamped to this norm [m]. Default 2 m.
     pub pos_err_max_m: f64,
-    /// Attitude sliding-surface slope λ_R [1/s]: s_R = e_Ω + λ_R e_R. Default 8.
+    /// Attitude sliding-surface slope λ_R [1/s]: s_R = e_Ω + λ_R e_R. Default 12.
     pub att_lambda: f64,
-    /// Attitude linear reaching gain K_R [1/s]. Default 8.
+    /// Attitude linear reaching gain K_R [1/s]. Default 12.
     pub att_k: f64,
-    /// Attitude switching gain k_R [rad/s²]. Default 2.
+    /// Attitude switching gain k_R [rad/s²]. Default 3.
     pub att_ksw: f64,
     /// Attitude boundary layer Φ_R [rad/s]. Default 0.5.
     pub att_phi: f64,
-    /// Attitude disturbance-estimate gain [1/s²]: d̂̇_M = J k_i s_R. Default 10.
+    /// Attitude disturbance-estimate gain [1/s²]: d̂̇_M = J k_i s_R. Default 40.
     pub att_ki: f64,
     /// Attitude disturbance-estimate limit [N·m] (per axis). Default 2 N·m.
     pub att_i_max_nm: f64,
@@ -53,18 +60,18 @@ pub struct SmcConfig {
 impl Default for SmcConfig {
     fn default() -> Self {
         Self {
-            pos_lambda: 5.0,
-            pos_k: 4.0,
+            pos_lambda: 6.0,
+            pos_k: 5.0,
             pos_ksw: 1.0,
             pos_phi: 0.5,
-            pos_ki: 4.0,
+            pos_ki: 12.0,
             pos_i_max_n: 15.0,
             pos_err_max_m: 2.0,
-            att_lambda: 8.0,
-            att_k: 8.0,
-            att_ksw: 2.0,
+            att_lambda: 12.0,
+            att_k: 12.0,
+            att_ksw: 3.0,
             att_phi: 0.5,
-            att_ki: 10.0,
+            att_ki: 40.0,
             att_i_max_nm: 2.0,
             aw_tau_s: 0.2,
             quat_hysteresis: 0.05,

@@ -20,9 +20,10 @@
 //!
 //! Both give ṡ = −K s − k sat(s/Φ) + (D − d̂)/m (or J⁻¹), the Slotine & Li reaching law with
 //! the nominal model as the equivalent control. The disturbance estimates follow the adaptive
-//! law d̂̇ = m k_i s_p (J k_i s_R), i.e. V = ½ m sᵀs + ½ (D − d̂)²/(m k_i) decreases; they are
-//! limited per axis, frozen while the allocator saturates in the corresponding channel, and
-//! bled by back-calculation toward the achieved wrench (anti-windup).
+//! law d̂̇ = m k_i s_p (J k_i s_R), i.e. V = ½ m sᵀs + ½ (D − d̂)²/(m k_i) decreases; they
+//! integrate only inside the boundary layer (conditional integration), are limited per axis,
+//! frozen while the allocator saturates in the corresponding channel, and bled by
+//! back-calculation toward the achieved wrench (anti-windup).
 //!
 //! Failsafe modes: no valid attitude → zero wrench (the commander must not arm); no valid
 //! position → attitude control plus gravity compensation with the held disturbance estimate.
@@ -77,7 +78,8 @@ pub struct SmcStatus {
 }
 
 impl SmcStatus {
-    fn off() -> Self {
+    /// The status of a controller that is not running (disarmed, no estimate).
+    pub fn off() -> Self {
         Self {
             mode: ControlMode::Off,
             s_pos_ned: Vector3::zeros(),
@@ -144,6 +146,11 @@ fn sat(x: &Vector3<f64>, phi: f64) -> Vector3<f64> {
         let r = v * inv;
         if r.is_nan() { 0.0 } else { r.clamp(-1.0, 1.0) }
     })
+}
+
+/// The components of `s` inside the boundary layer |s_k| ≤ Φ (others zero).
+fn in_layer(s: &Vector3<f64>, phi: f64) -> Vector3<f64> {
+    s.map(|v| if v.abs() <= phi { v } else { 0.0 })
 }
 
 fn finite3(v: &Vector3<f64>) -> bool {
@@ -314,15 +321,19 @@ impl SmcController {
         let torque_limited = sat_flags & saturation::TORQUE_REDUCED != 0;
         let pos_frozen = !dt_ok || mode != ControlMode::Pose || force_limited;
         let att_frozen = !dt_ok || torque_limited;
+        // Integrate only the components inside the boundary layer: during large transients
+        // (reaching phase) s is far from zero for reasons the disturbance is not responsible
+        // for, and integrating then only winds the estimate up.
         if !pos_frozen {
             let fi = c.pos_i_max_n.max(0.0);
-            self.state.force_dist_ned =
-                (self.state.force_dist_ned + s_p * (m * c.pos_ki * dt_s)).map(|v| v.clamp(-fi, fi));
+            let ds = in_layer(&s_p, c.pos_phi) * (m * c.pos_ki * dt_s);
+            self.state.force_dist_ned = (self.state.force_dist_ned + ds).map(|v| v.clamp(-fi, fi));
         }
         if !att_frozen {
             let mi = c.att_i_max_nm.max(0.0);
-            self.state.torque_dist_frd = (self.state.torque_dist_frd + j * s_r * (c.att_ki * dt_s))
-                .map(|v| v.clamp(-mi, mi));
+            let ds = j * in_layer(&s_r, c.att_phi) * (c.att_ki * dt_s);
+            self.state.torque_dist_frd =
+                (self.state.torque_dist_frd + ds).map(|v| v.clamp(-mi, mi));
         }
         if let Some(fb) = feedback
             && dt_ok
@@ -430,7 +441,7 @@ mod tests {
     }
 
     #[test]
-    fn integrator_freezes_on_saturation_and_bleeds_by_back_calculation() {
+    fn no_integration_outside_the_boundary_layer() {
         let mut c = SmcController::new(SmcConfig::default(), VehicleModel::default());
         let mut e = est_at(UnitQuaternion::identity());
         e.p_ned = Vector3::new(0.5, 0.0, 0.0);
@@ -438,8 +449,21 @@ mod tests {
         for _ in 0..50 {
             c.update(&r, &e, 0.004);
         }
+        assert_eq!(c.state().force_dist_ned, Vector3::zeros());
+    }
+
+    #[test]
+    fn integrator_freezes_on_saturation_and_bleeds_by_back_calculation() {
+        let mut c = SmcController::new(SmcConfig::default(), VehicleModel::default());
+        let mut e = est_at(UnitQuaternion::identity());
+        // Inside the boundary layer (s = λ e = 0.25 m/s < Φ), so the estimate integrates.
+        e.p_ned = Vector3::new(0.05, 0.0, 0.0);
+        let r = PoseReference::hold(Vector3::zeros(), e.q_ned_frd);
+        for _ in 0..50 {
+            c.update(&r, &e, 0.004);
+        }
         let before = c.state().force_dist_ned;
-        assert!(before.x > 0.1, "{before}");
+        assert!(before.x > 0.01, "{before}");
         let (w, _) = c.update(&r, &e, 0.004);
         let after_free = c.state().force_dist_ned;
         assert!(after_free.x > before.x);
