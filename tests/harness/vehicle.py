@@ -60,7 +60,7 @@ class Vehicle:
     def pump(self, timeout=0.0):
         """Drain everything waiting."""
         while True:
-            m = self.conn.recv_match(blocking=timeout > 0, timeout=timeout)
+            m = self.conn.recv_match(blocking=timeout > 0, timeout=timeout if timeout > 0 else None)
             if m is None:
                 return
             self._note(m)
@@ -179,14 +179,14 @@ class Truth:
     def pump(self, timeout=0.0):
         got = False
         while True:
-            m = self.conn.recv_match(type=["ODOMETRY", "HIL_STATE_QUATERNION"],
-                                     blocking=timeout > 0, timeout=timeout)
+            # pymavlink's recv_match treats timeout=0 as already expired: pass None to drain.
+            m = self.conn.recv_match(blocking=timeout > 0, timeout=timeout if timeout > 0 else None)
             if m is None:
                 return got
             got = True
             if m.get_type() == "ODOMETRY":
                 self.odometry = m
-            else:
+            elif m.get_type() == "HIL_STATE_QUATERNION":
                 self.state = m
             timeout = 0
 
