@@ -79,7 +79,7 @@ const LOITER: u32 = 4 << 16 | 3 << 24;
 const LAND: u32 = 4 << 16 | 6 << 24;
 const STEP_US: u64 = 4000;
 /// Farthest the stand-in's clock runs past the last setpoint received [µs].
-const MAX_LEAD_US: u64 = 300_000;
+const MAX_LEAD_US: u64 = 150_000;
 
 struct Fake {
     cfg: FakeConfig,

@@ -117,7 +117,7 @@ pub struct FlyArgs {
     /// Mission file (TOML), e.g. missions/maneuvers/hover.toml.
     pub mission: PathBuf,
     /// Sim time pace: X × real time, or `max` (unpaced; the ground station may not keep up).
-    #[arg(long, value_name = "X|max", default_value = "20", value_parser = parse_speed)]
+    #[arg(long, value_name = "X|max", default_value = "max", value_parser = parse_speed)]
     pub speed_factor: Speed,
     /// Run directory [default: runs/<mission>-<UTC timestamp>].
     #[arg(long, value_name = "DIR")]
@@ -140,6 +140,12 @@ pub struct FlyArgs {
     /// Setpoint stamp ahead of the vehicle clock [ms of sim time].
     #[arg(long, value_name = "MS", default_value = "10", value_parser = non_negative)]
     pub lookahead_ms: f64,
+    /// Fly as a plain ground station, outside the lockstep: without this the autopilot's
+    /// simulator link runs through a gate that keeps the vehicle within 0.1 s of sim time of
+    /// our setpoint stream (`runner::gate`), which makes `max` and stalls of this process
+    /// harmless.
+    #[arg(long)]
+    pub no_lockstep: bool,
     /// No progress bar or status lines (the summary is still printed).
     #[arg(long, short)]
     pub quiet: bool,

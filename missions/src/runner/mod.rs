@@ -17,6 +17,7 @@ pub mod clock;
 pub mod command;
 pub mod flight;
 pub mod frame;
+pub mod gate;
 pub mod link;
 pub mod ports;
 pub mod procs;

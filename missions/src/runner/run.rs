@@ -8,6 +8,7 @@ use anyhow::{Context as _, bail};
 
 use super::cli::{FlyArgs, ProcessArgs, SimArgs, Speed};
 use super::flight::{Flight, FlightConfig, FlightError, FlightStats};
+use super::gate::{Gate, LockstepProxy};
 use super::link::Links;
 use super::ports::Ports;
 use super::procs::{AUTOPILOT_BIN, ChildProcess, ProcessGroup, SITL_BIN, locate_binary};
@@ -106,35 +107,54 @@ fn autopilot_args(procs: &ProcessArgs, params: &Path, gcs_remote: Option<String>
     a
 }
 
-/// Start the simulator, then the autopilot, each waited for until it says it is ready.
+/// Start the simulator, then the autopilot (its `--sim` to `proxy` when there is one), each
+/// waited for until it says it is ready; children go into `group`.
 fn start_stack(
+    group: &mut ProcessGroup,
     dir: &Path,
     sitl: Vec<String>,
-    autopilot: Vec<String>,
+    mut autopilot: Vec<String>,
+    proxy: Option<&mut LockstepProxy>,
     interrupted: &AtomicBool,
-) -> anyhow::Result<ProcessGroup> {
+) -> anyhow::Result<()> {
     let sitl_exe = locate_binary(SITL_BIN).map_err(anyhow::Error::msg)?;
     let ap_exe = locate_binary(AUTOPILOT_BIN).map_err(anyhow::Error::msg)?;
     let stop = || interrupted.load(Ordering::Relaxed);
-    let mut group = ProcessGroup::new();
     let p = ChildProcess::spawn(SITL_BIN, &sitl_exe, &sitl, &dir.join("airball-sitl.log"))
         .with_context(|| format!("starting {}", sitl_exe.display()))?;
     group
         .push(p)
         .wait_ready(SITL_READY, READY_TIMEOUT, &stop)
         .map_err(anyhow::Error::msg)?;
-    let p = ChildProcess::spawn(
-        AUTOPILOT_BIN,
-        &ap_exe,
-        &autopilot,
-        &dir.join("airball-autopilot.log"),
-    )
-    .with_context(|| format!("starting {}", ap_exe.display()))?;
+    if let Some(proxy) = &proxy {
+        autopilot.extend(["--sim".into(), format!("tcp:{}", proxy.local_addr()?)]);
+    }
+    let log = dir.join("airball-autopilot.log");
+    let p = ChildProcess::spawn(AUTOPILOT_BIN, &ap_exe, &autopilot, &log)
+        .with_context(|| format!("starting {}", ap_exe.display()))?;
     group
         .push(p)
         .wait_ready(AUTOPILOT_READY, READY_TIMEOUT, &stop)
         .map_err(anyhow::Error::msg)?;
-    Ok(group)
+    if let Some(proxy) = proxy {
+        let mut keep_waiting = || -> Result<(), String> {
+            if stop() {
+                return Err("interrupted".to_string());
+            }
+            match group.first_exited() {
+                Some((p, status)) => Err(format!(
+                    "{} exited ({status}):\n{}",
+                    p.name(),
+                    p.log_tail(20)
+                )),
+                None => Ok(()),
+            }
+        };
+        proxy
+            .connect(READY_TIMEOUT, &mut keep_waiting)
+            .map_err(anyhow::Error::msg)?;
+    }
+    Ok(())
 }
 
 /// `airball sim`: both processes for a ground station until Ctrl-C (`interrupted`).
@@ -151,10 +171,13 @@ pub fn sim(args: &SimArgs, interrupted: &AtomicBool) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| dir.join("params.toml"));
     // No --gcs-remote: the GCS link goes to 14550 as PX4's does, where QGroundControl listens.
-    let mut group = start_stack(
+    let mut group = ProcessGroup::new();
+    start_stack(
+        &mut group,
         &dir,
         sitl_args(&args.procs, args.speed_factor),
         autopilot_args(&args.procs, &params, None),
+        None,
         interrupted,
     )?;
     let i = ports.instance;
@@ -274,16 +297,41 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
         .clone()
         .unwrap_or_else(|| dir.join("params.toml"));
     let gcs = args.gcs_remote.map(|a| a.to_string());
-    let started = Instant::now();
-    let mut group = start_stack(
-        &dir,
-        sitl_args(&args.procs, args.speed_factor),
-        autopilot_args(&args.procs, &params, gcs),
-        interrupted,
-    )?;
     let tlog = TlogWriter::create(dir.join("api.tlog"))
         .with_context(|| format!("creating {}", dir.join("api.tlog").display()))?;
     let log = RunLog::create(dir.join("log.csv"))?;
+    let gate = Gate::new();
+    let mut proxy = if args.no_lockstep {
+        None
+    } else {
+        let sim = std::net::SocketAddr::from(([127, 0, 0, 1], ports.sim_tcp()));
+        Some(LockstepProxy::bind(sim, gate.clone())?)
+    };
+    let started = Instant::now();
+    let mut group = ProcessGroup::new();
+    if let Err(e) = start_stack(
+        &mut group,
+        &dir,
+        sitl_args(&args.procs, args.speed_factor),
+        autopilot_args(&args.procs, &params, gcs),
+        proxy.as_mut(),
+        interrupted,
+    ) {
+        // A run that never flew still says why in its directory.
+        let error = if interrupted.load(Ordering::Relaxed) {
+            "interrupted".to_string()
+        } else {
+            format!("{e:#}")
+        };
+        let run = serde_json::json!({
+            "mission": mission.name(),
+            "instance": ports.instance,
+            "speed_factor": args.speed_factor.to_string(),
+            "error": error,
+        });
+        let _ = std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&run)?);
+        return Err(e);
+    }
     let outcome = {
         let mut check = || -> Result<(), FlightError> {
             if interrupted.load(Ordering::Relaxed) {
@@ -298,7 +346,12 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
             }
             Ok(())
         };
-        Flight::new(cfg, &mission, &links, Some(tlog), log, &mut progress).run(&mut check)
+        let flight = Flight::new(cfg, &mission, &links, Some(tlog), log, &mut progress);
+        let flight = match &proxy {
+            Some(_) => flight.with_gate(gate.clone()),
+            None => flight,
+        };
+        flight.run(&mut check)
     };
     let mut error = outcome.error;
     // Interrupts reach the children too: report the interrupt, not their exit.
@@ -307,6 +360,7 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
     }
     progress.phase("stopping the processes");
     group.stop_all();
+    drop(proxy);
     drop(links);
     let summary = if outcome.rows.is_empty() {
         None
@@ -323,6 +377,10 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
         "hover_height_m": cfg.takeoff.hover_height_m,
         "setpoint_rate_hz": cfg.setpoint_rate_hz,
         "lookahead_s": cfg.lookahead_s,
+        "lockstep_gate": !args.no_lockstep,
+        "gate_lead_s": cfg.gate_lead_s,
+        "gate_held_wall_s": gate.held_us() as f64 * 1e-6,
+        "gate_escapes": gate.escapes(),
         "wall_s": started.elapsed().as_secs_f64(),
         "error": error.as_ref().map(ToString::to_string),
         "pass": summary.as_ref().map(|s| s.pass),

@@ -7,6 +7,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 use super::clock::time_boot_ms;
 use crate::Reference;
 
+/// Longest extrapolation the autopilot applies to a pose setpoint [s] (its `runtime` module:
+/// a stamp further off is used as it is).
+pub const MAX_EXTRAPOLATION_S: f64 = 0.2;
+
 /// A full pose setpoint in the autopilot's local NED frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PoseSetpoint {
@@ -75,9 +79,15 @@ impl PoseSetpoint {
     }
 
     /// Position and attitude extrapolated to vehicle time `t_us` as the autopilot does it:
-    /// `p + v dt + ½ a dt²` and `q ⊗ exp(Ω dt)` (body rate constant over the step).
+    /// `p + v dt + ½ a dt²` and `q ⊗ exp(Ω dt)` (body rate constant over the step), and not at
+    /// all beyond [`MAX_EXTRAPOLATION_S`] (the stamp is then taken as wrong).
     pub fn extrapolate(&self, t_us: u64) -> (Vector3<f64>, UnitQuaternion<f64>) {
         let dt = (t_us as f64 - self.stamp_us as f64) * 1e-6;
+        let dt = if dt.abs() <= MAX_EXTRAPOLATION_S {
+            dt
+        } else {
+            0.0
+        };
         let p = self.p_ned + self.v_ned * dt + self.a_ned * (0.5 * dt * dt);
         let q = self.q_ned_frd * UnitQuaternion::from_scaled_axis(self.omega_frd * dt);
         (p, q)

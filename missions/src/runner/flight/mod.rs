@@ -20,9 +20,11 @@
 //! A problem after arming (vehicle left OFFBOARD, missed the hover point, refused a command)
 //! aborts to step 8 and is reported; a dead process, a stuck clock or Ctrl-C ends at once.
 
+mod landing;
 mod phases;
 
 use std::fs::File;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use mavlink_ext::airball::{
@@ -33,6 +35,7 @@ use nalgebra::Vector3;
 use super::clock::{DualTimer, SetpointSchedule, VehicleClock, telemetry_time_us};
 use super::command::{CommandLink, Poll};
 use super::frame::{Encoder, GCS_COMPONENT_ID, GCS_SYSTEM_ID, split_frames};
+use super::gate::Gate;
 use super::link::{Datagram, Links, Source};
 use super::progress::Progress;
 use super::recorder::{RunLog, TruthSample, build_row};
@@ -79,6 +82,10 @@ pub struct FlightConfig {
     pub stall_timeout_wall_s: f64,
     /// Wall time to wait for a COMMAND_ACK before resending [s] (default 1).
     pub ack_timeout_wall_s: f64,
+    /// With a lockstep gate: how far the vehicle may run past the clock at our last setpoint
+    /// [s of sim time] (default 0.1: five setpoint intervals, inside the autopilot's 0.2 s
+    /// extrapolation window).
+    pub gate_lead_s: f64,
 }
 
 impl FlightConfig {
@@ -100,6 +107,7 @@ impl FlightConfig {
             connect_timeout_wall_s: 30.0,
             stall_timeout_wall_s: 10.0,
             ack_timeout_wall_s: 1.0,
+            gate_lead_s: 0.1,
         }
     }
 }
@@ -234,6 +242,7 @@ pub struct Flight<'a> {
     progress: &'a mut Progress,
     tlog: Option<TlogWriter<File>>,
     log: RunLog,
+    gate: Option<Arc<Gate>>,
     enc: Encoder,
     clock: VehicleClock,
     vehicle: VehicleState,
@@ -280,6 +289,7 @@ impl<'a> Flight<'a> {
             progress,
             tlog,
             log,
+            gate: None,
             enc: Encoder::new(GCS_SYSTEM_ID, GCS_COMPONENT_ID),
             clock: VehicleClock::default(),
             vehicle: VehicleState::default(),
@@ -310,10 +320,21 @@ impl<'a> Flight<'a> {
         }
     }
 
+    /// Hold the simulator's sensors at `gate` so the vehicle never runs more than
+    /// [`FlightConfig::gate_lead_s`] past our setpoint stream ([`super::gate`]).
+    pub fn with_gate(mut self, gate: Arc<Gate>) -> Self {
+        self.gate = Some(gate);
+        self
+    }
+
     /// Fly until landed (or an error). `check` runs every 50 ms of wall time (child processes
     /// alive, Ctrl-C) and ends the flight at once when it fails.
     pub fn run(mut self, check: &mut dyn FnMut() -> Result<(), FlightError>) -> FlightOutcome {
         let result = self.run_loop(check);
+        if let Some(g) = &self.gate {
+            // Landing and shutdown must not wait for us.
+            g.open();
+        }
         self.stats.flight_wall_s = self.started.elapsed().as_secs_f64();
         if let Some(t) = self.clock.now_us() {
             self.stats.flight_sim_s = t as f64 * 1e-6;
@@ -548,6 +569,9 @@ impl<'a> Flight<'a> {
             return Ok(());
         };
         if matches!(self.track, Track::None) {
+            if let Some(g) = &self.gate {
+                g.open();
+            }
             return Ok(());
         }
         if now.duration_since(self.last_setpoint_wall) >= SETPOINT_WALL_KEEPALIVE {
@@ -570,6 +594,9 @@ impl<'a> Flight<'a> {
         }
         self.last_setpoint_sim_us = Some(now_us);
         self.last_setpoint_wall = now;
+        if let Some(g) = &self.gate {
+            g.allow_until(now_us + phases::secs_us(self.cfg.gate_lead_s));
+        }
         Ok(())
     }
 }
