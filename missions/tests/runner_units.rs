@@ -427,7 +427,10 @@ fn command_line_parses_and_validates() {
         other => panic!("{other:?}"),
     }
     let cli = Cli::try_parse_from(["airball", "fly", "m.toml"]).unwrap();
-    assert!(matches!(cli.command, CliCommand::Fly(a) if a.speed_factor == Speed::Factor(20.0)));
+    // Unpaced by default: the lockstep gate keeps the vehicle within reach of the stream.
+    assert!(
+        matches!(cli.command, CliCommand::Fly(a) if a.speed_factor == Speed::Max && !a.no_lockstep)
+    );
     let cli =
         Cli::try_parse_from(["airball", "sim", "--sitl-arg=--rate", "--sitl-arg", "2000"]).unwrap();
     match cli.command {
