@@ -24,7 +24,11 @@ use autopilot::vehicle::Vehicle;
 
 /// Command-line arguments, as typed (validated into [`Config`]).
 #[derive(Debug, Parser)]
-#[command(name = "airball-autopilot", version, about = "Air-Ball autopilot (PX4-compatible MAVLink)")]
+#[command(
+    name = "airball-autopilot",
+    version,
+    about = "Air-Ball autopilot (PX4-compatible MAVLink)"
+)]
 struct Args {
     /// SITL instance: system id 1+N, ports 4560+N, 18570+N, 14580+N → 14540+N.
     #[arg(long, default_value_t = 0)]
@@ -72,7 +76,10 @@ impl Args {
             _ => PlantSpec::default_sim(self.instance),
         };
         let mut links = LinkConfig::px4_sitl(self.instance);
-        for (ep, remote) in [(&mut links.gcs, self.gcs_remote), (&mut links.api, self.api_remote)] {
+        for (ep, remote) in [
+            (&mut links.gcs, self.gcs_remote),
+            (&mut links.api, self.api_remote),
+        ] {
             if let Some(ep) = ep.as_mut() {
                 if let Some(r) = remote {
                     ep.remote = r;
@@ -138,7 +145,11 @@ fn run() -> Result<ExitCode> {
     let mut server = GcsServer::new(links, store, persistence).context("MAVLink links")?;
 
     let mut plant_cfg = PlantLinkConfig::for_instance(u8::try_from(cfg.instance).unwrap_or(0));
-    plant_cfg.home = Home { lat_deg: home.lat_deg, lon_deg: home.lon_deg, alt_m: home.alt_m };
+    plant_cfg.home = Home {
+        lat_deg: home.lat_deg,
+        lon_deg: home.lon_deg,
+        alt_m: home.alt_m,
+    };
     plant_cfg.connect_timeout = cfg.connect_timeout;
     println!(
         "airball-autopilot: instance {} system {} plant {:?} gcs {} api {}",
@@ -151,16 +162,24 @@ fn run() -> Result<ExitCode> {
     let mut plant = PlantLink::connect(cfg.plant.clone(), plant_cfg).context("plant link")?;
     println!("airball-autopilot: plant connected");
     let stop_flag = stop.clone();
-    let stats = runtime::run(&mut rt, &mut server, &mut plant, Duration::from_millis(4), &move || {
-        stop_flag.load(Ordering::Relaxed)
-    });
+    let stats = runtime::run(
+        &mut rt,
+        &mut server,
+        &mut plant,
+        Duration::from_millis(4),
+        &move || stop_flag.load(Ordering::Relaxed),
+    );
     let sim_s = stats.sim_time_us as f64 * 1e-6;
     println!(
         "airball-autopilot: stopped after {} ticks, {:.1} s sim in {:.1} s wall ({:.1}× real time), {} deadline misses, sensor dropouts {}",
         stats.ticks,
         sim_s,
         stats.wall_s,
-        if stats.wall_s > 0.0 { sim_s / stats.wall_s } else { 0.0 },
+        if stats.wall_s > 0.0 {
+            sim_s / stats.wall_s
+        } else {
+            0.0
+        },
         rt.deadline_misses,
         rt.vehicle.counters().sensor_dropouts,
     );
@@ -168,26 +187,39 @@ fn run() -> Result<ExitCode> {
 }
 
 fn describe(ep: Option<UdpEndpoint>) -> String {
-    ep.map_or_else(|| "off".into(), |e| format!("udp://{}→{}", e.bind, e.remote))
+    ep.map_or_else(
+        || "off".into(),
+        |e| format!("udp://{}→{}", e.bind, e.remote),
+    )
 }
 
-/// SIGINT and SIGTERM set the stop flag; the loop exits at its next frame or receive timeout.
+/// SIGINT and SIGTERM set the stop flag; the loop exits at its next frame or receive timeout,
+/// or the process exits 2 s later if the loop is stuck reconnecting.
 fn install_signal_handlers(stop: Arc<AtomicBool>) -> Result<()> {
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    std::thread::Builder::new().name("signals".into()).spawn(move || {
-        rt.block_on(async move {
-            let mut term = match tokio::signal::unix::signal(
-                tokio::signal::unix::SignalKind::terminate(),
-            ) {
-                Ok(t) => t,
-                Err(_) => return,
-            };
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = term.recv() => {}
-            }
-            stop.store(true, Ordering::Relaxed);
-        });
-    })?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            rt.block_on(async move {
+                let mut term =
+                    match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+                    {
+                        Ok(t) => t,
+                        Err(_) => return,
+                    };
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+                stop.store(true, Ordering::Relaxed);
+            });
+            // The loop checks the flag every frame or receive timeout; a reconnect attempt may be
+            // blocked in connect, so give it a grace period and then leave anyway.
+            std::thread::sleep(Duration::from_secs(2));
+            eprintln!("airball-autopilot: stopping (plant link not answering)");
+            std::process::exit(0);
+        })?;
     Ok(())
 }

@@ -167,7 +167,10 @@ pub struct Wrench {
 impl Wrench {
     /// The zero wrench.
     pub fn zero() -> Self {
-        Self { force_frd: Vector3::zeros(), torque_frd: Vector3::zeros() }
+        Self {
+            force_frd: Vector3::zeros(),
+            torque_frd: Vector3::zeros(),
+        }
     }
 }
 

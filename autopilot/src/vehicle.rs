@@ -146,17 +146,26 @@ impl Vehicle {
 
     /// A validated SET_POSITION_TARGET_LOCAL_NED.
     pub fn set_position_target(&mut self, now_us: u64, t: PositionTarget) {
-        self.offboard.position = Some(Stamped { time_us: now_us, value: t });
+        self.offboard.position = Some(Stamped {
+            time_us: now_us,
+            value: t,
+        });
     }
 
     /// A validated SET_ATTITUDE_TARGET.
     pub fn set_attitude_target(&mut self, now_us: u64, t: AttitudeTarget) {
-        self.offboard.attitude = Some(Stamped { time_us: now_us, value: t });
+        self.offboard.attitude = Some(Stamped {
+            time_us: now_us,
+            value: t,
+        });
     }
 
     /// A validated full pose (AIRBALL_POSE_SETPOINT), already extrapolated to `now_us`.
     pub fn set_pose_target(&mut self, now_us: u64, r: PoseReference) {
-        self.offboard.pose = Some(Stamped { time_us: now_us, value: r });
+        self.offboard.pose = Some(Stamped {
+            time_us: now_us,
+            value: r,
+        });
     }
 
     /// A GCS heartbeat arrived (link-loss failsafe).
@@ -299,7 +308,12 @@ impl Vehicle {
             self.controller.reset();
             let shafts = inputs.actuators.map(|a| a.shaft_rad).unwrap_or([0.0; 6]);
             self.allocator.reset(&shafts);
-            (Wrench::zero(), SmcStatus::off(), None, ActuatorOutputs::default())
+            (
+                Wrench::zero(),
+                SmcStatus::off(),
+                None,
+                ActuatorOutputs::default(),
+            )
         };
         self.status = TickStatus {
             time_us: now_us,

@@ -24,4 +24,7 @@ pub use generated::*;
 pub use mavlink_core::*;
 
 /// Path of the dialect XML, for tools that generate bindings of their own (pymavlink).
-pub const DIALECT_XML: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/message_definitions/airball.xml");
+pub const DIALECT_XML: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/message_definitions/airball.xml"
+);

@@ -27,7 +27,6 @@ fn binaries() -> PathBuf {
 }
 
 #[test]
-#[ignore = "needs a flying airball-autopilot (being finished); run with --ignored"]
 fn fly_hover_through_both_processes_passes_and_writes_the_run_directory() {
     let bin = binaries();
     let out = std::env::temp_dir().join(format!("airball-e2e-hover-{}", std::process::id()));

@@ -54,7 +54,11 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             k = k.wrapping_add(1);
             if k.is_multiple_of(200) {
-                let s = if (k / 200).is_multiple_of(2) { 0.5 } else { -0.5 };
+                let s = if (k / 200).is_multiple_of(2) {
+                    0.5
+                } else {
+                    -0.5
+                };
                 cmd.shaft_rad = [s, -s, s, -s, 2.0 * s, -2.0 * s];
                 sim.set_command(&cmd);
             }

@@ -12,7 +12,7 @@ pub mod geometry;
 pub mod rigid_body;
 pub mod rotor;
 pub mod sensors;
+pub mod server;
 pub mod servo;
 pub mod sim;
-pub mod server;
 pub mod truth;

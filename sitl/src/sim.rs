@@ -19,10 +19,17 @@ impl ActuatorCommand {
         let mut cmd = Self::default();
         for i in 0..6 {
             let t = f64::from(controls[i]);
-            cmd.throttle[i] = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+            cmd.throttle[i] = if t.is_finite() {
+                t.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let s = f64::from(controls[i + 6]);
-            cmd.shaft_rad[i] =
-                if s.is_finite() { s.clamp(-1.0, 1.0) * std::f64::consts::TAU } else { 0.0 };
+            cmd.shaft_rad[i] = if s.is_finite() {
+                s.clamp(-1.0, 1.0) * std::f64::consts::TAU
+            } else {
+                0.0
+            };
         }
         cmd
     }

@@ -119,6 +119,9 @@ fn paced_at_the_speed_factor() {
         "speed factor 4: 1 s of sim time in {wall:.3} s wall (factor {:.2})",
         1.0 / wall
     );
-    assert!(wall >= 0.249, "ran faster than the speed factor: {wall} s");
+    // The pacer may catch up at most its 100 ms lag allowance (MAX_LAG) after a host stall
+    // before the measurement started (the anchor is older than the measurement), so 1 s of
+    // sim time at 4× takes at least 0.25 s − 0.1 s.
+    assert!(wall >= 0.149, "ran faster than the speed factor: {wall} s");
     assert!(wall < 1.0, "far slower than the speed factor: {wall} s");
 }

@@ -305,18 +305,18 @@ impl Commander {
 
     fn try_mode(&mut self, now_us: u64, mode: FlightMode, ctx: &Context) -> Result<(), Refusal> {
         match mode {
-            FlightMode::Offboard if !self.offboard_fresh(now_us, ctx) => {
-                Err(Refusal::TemporarilyRejected("Switching to Offboard is currently not available"))
-            }
-            FlightMode::Offboard if !ctx.position_valid => {
-                Err(Refusal::TemporarilyRejected("Offboard needs a valid position estimate"))
-            }
+            FlightMode::Offboard if !self.offboard_fresh(now_us, ctx) => Err(
+                Refusal::TemporarilyRejected("Switching to Offboard is currently not available"),
+            ),
+            FlightMode::Offboard if !ctx.position_valid => Err(Refusal::TemporarilyRejected(
+                "Offboard needs a valid position estimate",
+            )),
             FlightMode::Mission if !ctx.mission_available => {
                 Err(Refusal::TemporarilyRejected("No mission available"))
             }
-            FlightMode::Hold | FlightMode::Takeoff | FlightMode::Rtl if !ctx.position_valid => {
-                Err(Refusal::TemporarilyRejected("Mode needs a valid position estimate"))
-            }
+            FlightMode::Hold | FlightMode::Takeoff | FlightMode::Rtl if !ctx.position_valid => Err(
+                Refusal::TemporarilyRejected("Mode needs a valid position estimate"),
+            ),
             FlightMode::Takeoff => {
                 self.takeoff_target_m = None;
                 self.set_mode(mode);
@@ -355,9 +355,9 @@ impl Commander {
         if self.cfg.gcs_loss_timeout_us > 0
             && self.cfg.gcs_loss_action != FailsafeAction::None
             && self.mode.is_gcs_loss_relevant()
-            && ctx.last_gcs_heartbeat_us.is_some_and(|t| {
-                now_us.saturating_sub(t) > self.cfg.gcs_loss_timeout_us
-            })
+            && ctx
+                .last_gcs_heartbeat_us
+                .is_some_and(|t| now_us.saturating_sub(t) > self.cfg.gcs_loss_timeout_us)
         {
             self.record(Event::Failsafe("GCS link lost"));
             self.apply_action(self.cfg.gcs_loss_action);

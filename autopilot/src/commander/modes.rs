@@ -75,7 +75,10 @@ impl FlightMode {
 
     /// Decode a full PX4 `custom_mode` (SET_MODE message, QGC).
     pub fn from_px4_custom_mode(custom_mode: u32) -> Self {
-        Self::from_px4(((custom_mode >> 16) & 0xff) as u8, (custom_mode >> 24) as u8)
+        Self::from_px4(
+            ((custom_mode >> 16) & 0xff) as u8,
+            (custom_mode >> 24) as u8,
+        )
     }
 
     /// Whether a GCS link loss matters in this mode (PX4 ignores it in Land and Takeoff).

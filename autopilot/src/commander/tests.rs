@@ -18,7 +18,12 @@ fn px4_mode_encoding_matches_the_reference_table() {
     assert_eq!(FlightMode::Mission.px4_custom_mode(), 67_371_008);
     assert_eq!(FlightMode::Land.px4_custom_mode(), 100_925_440);
     assert_eq!(FlightMode::Rtl.px4_custom_mode(), 84_148_224);
-    for m in [FlightMode::Hold, FlightMode::Offboard, FlightMode::Land, FlightMode::Mission] {
+    for m in [
+        FlightMode::Hold,
+        FlightMode::Offboard,
+        FlightMode::Land,
+        FlightMode::Mission,
+    ] {
         assert_eq!(FlightMode::from_px4_custom_mode(m.px4_custom_mode()), m);
     }
     assert_eq!(FlightMode::from_px4(4, 0), FlightMode::Mission);
@@ -28,7 +33,10 @@ fn px4_mode_encoding_matches_the_reference_table() {
 #[test]
 fn arming_needs_a_valid_estimate_unless_forced() {
     let mut c = Commander::new(CommanderConfig::default());
-    let bad = Context { position_valid: false, ..ok_ctx() };
+    let bad = Context {
+        position_valid: false,
+        ..ok_ctx()
+    };
     assert!(matches!(
         c.request(0, Request::Arm { force: false }, &bad),
         Err(Refusal::TemporarilyRejected(_))
@@ -42,10 +50,15 @@ fn arming_needs_a_valid_estimate_unless_forced() {
 fn offboard_needs_a_fresh_stream_and_falls_back_on_loss() {
     let mut c = Commander::new(CommanderConfig::default());
     let mut ctx = ok_ctx();
-    assert!(c.request(0, Request::SetMode(FlightMode::Offboard), &ctx).is_err());
+    assert!(
+        c.request(0, Request::SetMode(FlightMode::Offboard), &ctx)
+            .is_err()
+    );
     ctx.last_offboard_us = Some(1_000_000);
-    c.request(1_100_000, Request::SetMode(FlightMode::Offboard), &ctx).unwrap();
-    c.request(1_100_000, Request::Arm { force: false }, &ctx).unwrap();
+    c.request(1_100_000, Request::SetMode(FlightMode::Offboard), &ctx)
+        .unwrap();
+    c.request(1_100_000, Request::Arm { force: false }, &ctx)
+        .unwrap();
     ctx.landed = false;
     c.update(1_900_000, &ctx);
     assert_eq!(c.mode(), FlightMode::Offboard);
@@ -60,13 +73,23 @@ fn landing_disarms_after_the_configured_delay() {
     let mut c = Commander::new(CommanderConfig::default());
     let mut ctx = ok_ctx();
     c.request(0, Request::Arm { force: false }, &ctx).unwrap();
-    c.request(0, Request::Takeoff { alt_above_home_m: None }, &ctx).unwrap();
+    c.request(
+        0,
+        Request::Takeoff {
+            alt_above_home_m: None,
+        },
+        &ctx,
+    )
+    .unwrap();
     ctx.landed = false;
     c.update(1_000_000, &ctx);
     ctx.takeoff_done = true;
     c.update(2_000_000, &ctx);
     assert_eq!(c.mode(), FlightMode::Hold);
-    assert!(c.request(2_000_000, Request::Disarm { force: false }, &ctx).is_err());
+    assert!(
+        c.request(2_000_000, Request::Disarm { force: false }, &ctx)
+            .is_err()
+    );
     c.request(3_000_000, Request::Land, &ctx).unwrap();
     ctx.landed = true;
     c.update(4_000_000, &ctx);
@@ -121,7 +144,10 @@ fn gcs_loss_action_applies_only_when_configured() {
 #[test]
 fn termination_cuts_motors_and_latches() {
     let mut c = Commander::new(CommanderConfig::default());
-    let ctx = Context { landed: false, ..ok_ctx() };
+    let ctx = Context {
+        landed: false,
+        ..ok_ctx()
+    };
     c.request(0, Request::Arm { force: true }, &ctx).unwrap();
     let g = c.generation();
     c.request(10, Request::Terminate, &ctx).unwrap();

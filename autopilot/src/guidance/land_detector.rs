@@ -17,7 +17,11 @@ pub struct LandDetectorConfig {
 
 impl Default for LandDetectorConfig {
     fn default() -> Self {
-        Self { max_height_m: 0.12, max_speed_mps: 0.25, confirm_us: 300_000 }
+        Self {
+            max_height_m: 0.12,
+            max_speed_mps: 0.25,
+            confirm_us: 300_000,
+        }
     }
 }
 
@@ -31,7 +35,10 @@ pub struct LandDetector {
 impl LandDetector {
     /// Starts landed (the vehicle boots on the ground).
     pub fn new() -> Self {
-        Self { landed: true, candidate_since_us: None }
+        Self {
+            landed: true,
+            candidate_since_us: None,
+        }
     }
 
     /// Current decision.
@@ -40,7 +47,14 @@ impl LandDetector {
     }
 
     /// Update with the estimate; `ground_z_ned` is the NED z at arming.
-    pub fn update(&mut self, cfg: &LandDetectorConfig, now_us: u64, est: &Estimate, armed: bool, ground_z_ned: f64) -> bool {
+    pub fn update(
+        &mut self,
+        cfg: &LandDetectorConfig,
+        now_us: u64,
+        est: &Estimate,
+        armed: bool,
+        ground_z_ned: f64,
+    ) -> bool {
         if !armed {
             self.landed = true;
             self.candidate_since_us = None;

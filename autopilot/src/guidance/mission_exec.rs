@@ -158,21 +158,58 @@ impl MissionExecutor {
         let (target, hold_s) = match item {
             NavItem::Takeoff { alt_above_ground_m } => {
                 let p = Vector3::new(anchor.0.x, anchor.0.y, ground_z_ned - alt_above_ground_m);
-                (Target::Pose { p_ned: p, q_ned_frd: anchor.1, speed_mps: self.speed_mps }, 0.0)
+                (
+                    Target::Pose {
+                        p_ned: p,
+                        q_ned_frd: anchor.1,
+                        speed_mps: self.speed_mps,
+                    },
+                    0.0,
+                )
             }
-            NavItem::Waypoint { p_ned, yaw_rad, hold_s } => {
-                let q = yaw_rad.map_or(anchor.1, |y| UnitQuaternion::from_euler_angles(0.0, 0.0, y));
-                (Target::Pose { p_ned, q_ned_frd: q, speed_mps: self.speed_mps }, hold_s)
+            NavItem::Waypoint {
+                p_ned,
+                yaw_rad,
+                hold_s,
+            } => {
+                let q =
+                    yaw_rad.map_or(anchor.1, |y| UnitQuaternion::from_euler_angles(0.0, 0.0, y));
+                (
+                    Target::Pose {
+                        p_ned,
+                        q_ned_frd: q,
+                        speed_mps: self.speed_mps,
+                    },
+                    hold_s,
+                )
             }
-            NavItem::Pose { p_ned, q_ned_frd, hold_s } => {
-                (Target::Pose { p_ned, q_ned_frd, speed_mps: self.speed_mps }, hold_s)
-            }
+            NavItem::Pose {
+                p_ned,
+                q_ned_frd,
+                hold_s,
+            } => (
+                Target::Pose {
+                    p_ned,
+                    q_ned_frd,
+                    speed_mps: self.speed_mps,
+                },
+                hold_s,
+            ),
             NavItem::LoiterTime { time_s } => (self.hold(anchor), time_s),
             NavItem::ReturnToLaunch => {
                 let p = Vector3::new(home_p_ned.x, home_p_ned.y, anchor.0.z);
                 let arrived = (reference.p_ned - p).norm() < cfg.acceptance_radius_m;
-                if arrived { (Target::Land, f64::INFINITY) } else {
-                    (Target::Pose { p_ned: p, q_ned_frd: anchor.1, speed_mps: self.speed_mps }, 0.0)
+                if arrived {
+                    (Target::Land, f64::INFINITY)
+                } else {
+                    (
+                        Target::Pose {
+                            p_ned: p,
+                            q_ned_frd: anchor.1,
+                            speed_mps: self.speed_mps,
+                        },
+                        0.0,
+                    )
                 }
             }
             NavItem::Land => (Target::Land, f64::INFINITY),
@@ -180,7 +217,9 @@ impl MissionExecutor {
         };
         if !self.arrived {
             self.arrived = match target {
-                Target::Pose { p_ned, q_ned_frd, .. } => {
+                Target::Pose {
+                    p_ned, q_ned_frd, ..
+                } => {
                     (est.p_ned - p_ned).norm() < cfg.acceptance_radius_m
                         && est.q_ned_frd.angle_to(&q_ned_frd) < cfg.acceptance_att_rad
                         && (reference.p_ned - p_ned).norm() < 1e-3
@@ -196,7 +235,10 @@ impl MissionExecutor {
         if self.arrived && self.held_s >= hold_s {
             self.advance();
             // The next item starts from where this one ended.
-            if let Target::Pose { p_ned, q_ned_frd, .. } = target {
+            if let Target::Pose {
+                p_ned, q_ned_frd, ..
+            } = target
+            {
                 self.anchor = Some((p_ned, q_ned_frd));
             }
         }
@@ -204,7 +246,11 @@ impl MissionExecutor {
     }
 
     fn hold(&self, anchor: (Vector3<f64>, UnitQuaternion<f64>)) -> Target {
-        Target::Pose { p_ned: anchor.0, q_ned_frd: anchor.1, speed_mps: self.speed_mps }
+        Target::Pose {
+            p_ned: anchor.0,
+            q_ned_frd: anchor.1,
+            speed_mps: self.speed_mps,
+        }
     }
 
     fn advance(&mut self) {
@@ -219,7 +265,11 @@ mod tests {
     use super::*;
 
     fn est_at(p: Vector3<f64>, q: UnitQuaternion<f64>) -> Estimate {
-        Estimate { p_ned: p, q_ned_frd: q, ..Estimate::initial() }
+        Estimate {
+            p_ned: p,
+            q_ned_frd: q,
+            ..Estimate::initial()
+        }
     }
 
     #[test]
@@ -228,9 +278,17 @@ mod tests {
         let mut m = MissionExecutor::new();
         let q90 = UnitQuaternion::from_euler_angles(0.0, 0.0, 1.0);
         m.load(vec![
-            NavItem::Waypoint { p_ned: Vector3::new(1.0, 0.0, -2.0), yaw_rad: None, hold_s: 1.0 },
+            NavItem::Waypoint {
+                p_ned: Vector3::new(1.0, 0.0, -2.0),
+                yaw_rad: None,
+                hold_s: 1.0,
+            },
             NavItem::ChangeSpeed { speed_mps: 0.5 },
-            NavItem::Pose { p_ned: Vector3::new(1.0, 1.0, -2.0), q_ned_frd: q90, hold_s: 0.0 },
+            NavItem::Pose {
+                p_ned: Vector3::new(1.0, 1.0, -2.0),
+                q_ned_frd: q90,
+                hold_s: 0.0,
+            },
         ]);
         let start = PoseReference::hold(Vector3::new(0.0, 0.0, -2.0), UnitQuaternion::identity());
         let mut reached = vec![];
@@ -238,11 +296,23 @@ mod tests {
         let mut pose = (start.p_ned, start.q_ned_frd);
         for _ in 0..2000 {
             let r = PoseReference::hold(pose.0, pose.1);
-            let (t, st) = m.update(&cfg, &est_at(pose.0, pose.1), &r, 0.0, &Vector3::zeros(), 0.01);
+            let (t, st) = m.update(
+                &cfg,
+                &est_at(pose.0, pose.1),
+                &r,
+                0.0,
+                &Vector3::zeros(),
+                0.01,
+            );
             if let Some(i) = st.item_reached {
                 reached.push(i);
             }
-            if let Target::Pose { p_ned, q_ned_frd, speed_mps } = t {
+            if let Target::Pose {
+                p_ned,
+                q_ned_frd,
+                speed_mps,
+            } = t
+            {
                 pose = (p_ned, q_ned_frd);
                 if m.current() == 2 {
                     assert_eq!(speed_mps, Some(0.5));

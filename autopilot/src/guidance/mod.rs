@@ -123,7 +123,8 @@ impl Guidance {
 
     /// Restart the reference at the estimate (disarmed: the reference follows the vehicle).
     pub fn track_estimate(&mut self, est: &Estimate) {
-        self.smoother.reset(est.p_ned, level_with_heading(&est.q_ned_frd));
+        self.smoother
+            .reset(est.p_ned, level_with_heading(&est.q_ned_frd));
         self.last_mode = None;
     }
 
@@ -141,8 +142,10 @@ impl Guidance {
     ) -> (PoseReference, GuidanceStatus) {
         let entering = self.last_mode != Some(mode);
         self.last_mode = Some(mode);
-        let mut status =
-            GuidanceStatus { current_item: self.mission.current(), ..Default::default() };
+        let mut status = GuidanceStatus {
+            current_item: self.mission.current(),
+            ..Default::default()
+        };
         if entering {
             // Continue from the current reference so a mode change never jumps it.
             let r = *self.smoother.reference();
@@ -160,9 +163,12 @@ impl Guidance {
         }
         let sm = &cfg.smoother;
         match mode {
-            FlightMode::Hold | FlightMode::Position | FlightMode::Termination
+            FlightMode::Hold
+            | FlightMode::Position
+            | FlightMode::Termination
             | FlightMode::Unsupported => {
-                self.smoother.update(sm, &self.hold_p_ned, &self.hold_q_ned_frd, None, dt_s);
+                self.smoother
+                    .update(sm, &self.hold_p_ned, &self.hold_q_ned_frd, None, dt_s);
             }
             FlightMode::Takeoff => {
                 let target = self.hold_p_ned;
@@ -178,9 +184,11 @@ impl Guidance {
             }
             FlightMode::Land => self.descend(cfg, dt_s),
             FlightMode::Rtl => {
-                let above_home = Vector3::new(self.home_p_ned.x, self.home_p_ned.y, self.hold_p_ned.z);
+                let above_home =
+                    Vector3::new(self.home_p_ned.x, self.home_p_ned.y, self.hold_p_ned.z);
                 if !self.rtl_phase_landing {
-                    self.smoother.update(sm, &above_home, &self.hold_q_ned_frd, None, dt_s);
+                    self.smoother
+                        .update(sm, &above_home, &self.hold_q_ned_frd, None, dt_s);
                     self.rtl_phase_landing = self.smoother.arrived(&above_home, 0.1);
                     self.hold_p_ned.x = above_home.x;
                     self.hold_p_ned.y = above_home.y;
@@ -222,8 +230,13 @@ impl Guidance {
                 status.mission_done = st.done;
                 status.current_item = self.mission.current();
                 match target {
-                    mission_exec::Target::Pose { p_ned, q_ned_frd, speed_mps } => {
-                        self.smoother.update(sm, &p_ned, &q_ned_frd, speed_mps, dt_s);
+                    mission_exec::Target::Pose {
+                        p_ned,
+                        q_ned_frd,
+                        speed_mps,
+                    } => {
+                        self.smoother
+                            .update(sm, &p_ned, &q_ned_frd, speed_mps, dt_s);
                     }
                     mission_exec::Target::Land => self.descend(cfg, dt_s),
                 }
@@ -239,9 +252,14 @@ impl Guidance {
         let mut r = *self.smoother.reference();
         let q_level = level_with_heading(&r.q_ned_frd);
         let target = Vector3::new(self.hold_p_ned.x, self.hold_p_ned.y, r.p_ned.z);
-        self.smoother.update(&cfg.smoother, &target, &q_level, None, dt_s);
+        self.smoother
+            .update(&cfg.smoother, &target, &q_level, None, dt_s);
         r = *self.smoother.reference();
-        r.v_ned.z = if r.p_ned.z < floor_z { cfg.land_speed_mps } else { 0.0 };
+        r.v_ned.z = if r.p_ned.z < floor_z {
+            cfg.land_speed_mps
+        } else {
+            0.0
+        };
         r.a_ned.z = 0.0;
         r.p_ned.z = (r.p_ned.z + r.v_ned.z * dt_s).min(floor_z);
         self.smoother.set(r);

@@ -171,5 +171,10 @@ pub fn targets(
             (None, None) => {}
         }
     }
-    OffboardTargets { p_ned: *hold_p_ned, q_ned_frd: *hold_q_ned_frd, translation, rotation }
+    OffboardTargets {
+        p_ned: *hold_p_ned,
+        q_ned_frd: *hold_q_ned_frd,
+        translation,
+        rotation,
+    }
 }

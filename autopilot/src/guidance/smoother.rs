@@ -50,7 +50,9 @@ pub struct Smoother {
 impl Smoother {
     /// Start at rest at a pose.
     pub fn new(p_ned: Vector3<f64>, q_ned_frd: UnitQuaternion<f64>) -> Self {
-        Self { reference: PoseReference::hold(p_ned, q_ned_frd) }
+        Self {
+            reference: PoseReference::hold(p_ned, q_ned_frd),
+        }
     }
 
     /// Restart at a pose, at rest (mode change with a jump in the source).

@@ -152,13 +152,34 @@ pub fn params() -> &'static [ParamDef] {
         let ekf = crate::estimator::EstimatorConfig::default();
         let mut t = BASE_PARAMS.to_vec();
         for s in crate::control::SMC_PARAMS.iter() {
-            t.push(f(s.name, smc.get(s.name).unwrap_or(s.min), s.min, s.max, s.unit, s.description));
+            t.push(f(
+                s.name,
+                smc.get(s.name).unwrap_or(s.min),
+                s.min,
+                s.max,
+                s.unit,
+                s.description,
+            ));
         }
         for s in crate::allocation::ALLOCATOR_PARAMS.iter() {
-            t.push(f(s.name, alloc.get(s.name).unwrap_or(s.min), s.min, s.max, s.unit, s.description));
+            t.push(f(
+                s.name,
+                alloc.get(s.name).unwrap_or(s.min),
+                s.min,
+                s.max,
+                s.unit,
+                s.description,
+            ));
         }
         for s in crate::estimator::PARAMS {
-            t.push(f(s.name, (s.get)(&ekf), s.min, s.max, s.unit, "Estimator tunable (see estimator::config)"));
+            t.push(f(
+                s.name,
+                (s.get)(&ekf),
+                s.min,
+                s.max,
+                s.unit,
+                "Estimator tunable (see estimator::config)",
+            ));
         }
         t
     });

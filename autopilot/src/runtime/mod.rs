@@ -75,7 +75,10 @@ impl Runtime {
     /// Queue an operator message.
     pub fn say(&mut self, severity: Severity, text: impl Into<String>) {
         if self.texts.len() < 32 {
-            self.texts.push_back(StatusText { severity, text: text.into() });
+            self.texts.push_back(StatusText {
+                severity,
+                text: text.into(),
+            });
         }
     }
 
@@ -138,21 +141,33 @@ impl Runtime {
             let item = match it.command {
                 cmd::NAV_WAYPOINT => NavItem::Waypoint {
                     p_ned: p_ned(p),
-                    yaw_rad: it.params[3].is_finite().then(|| f64::from(it.params[3]).to_radians()),
+                    yaw_rad: it.params[3]
+                        .is_finite()
+                        .then(|| f64::from(it.params[3]).to_radians()),
                     hold_s: f64::from(it.params[0]).max(0.0),
                 },
                 cmd::AIRBALL_NAV_POSE => {
                     let [w, x, y, z] = it.params.map(f64::from);
                     let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
-                    NavItem::Pose { p_ned: p_ned(p), q_ned_frd: q, hold_s: 1.0 }
+                    NavItem::Pose {
+                        p_ned: p_ned(p),
+                        q_ned_frd: q,
+                        hold_s: 1.0,
+                    }
                 }
                 cmd::NAV_TAKEOFF => {
                     let down = p.and_then(|p| p[2]).unwrap_or(-2.5);
                     let ground = self.vehicle.status().estimate.p_ned.z;
-                    NavItem::Takeoff { alt_above_ground_m: (ground - down).max(0.5) }
+                    NavItem::Takeoff {
+                        alt_above_ground_m: (ground - down).max(0.5),
+                    }
                 }
-                cmd::NAV_LOITER_TIME => NavItem::LoiterTime { time_s: f64::from(it.params[0]) },
-                cmd::DO_CHANGE_SPEED => NavItem::ChangeSpeed { speed_mps: f64::from(it.params[1]) },
+                cmd::NAV_LOITER_TIME => NavItem::LoiterTime {
+                    time_s: f64::from(it.params[0]),
+                },
+                cmd::DO_CHANGE_SPEED => NavItem::ChangeSpeed {
+                    speed_mps: f64::from(it.params[1]),
+                },
                 cmd::NAV_LAND => NavItem::Land,
                 cmd::NAV_RETURN_TO_LAUNCH => NavItem::ReturnToLaunch,
                 _ => return None,
@@ -172,9 +187,9 @@ impl VehicleApi for Runtime {
         match c {
             VehicleCommand::Arm { force } => self.req(now_us, Request::Arm { force }),
             VehicleCommand::Disarm { force } => self.req(now_us, Request::Disarm { force }),
-            VehicleCommand::Takeoff { alt_above_home_m, .. } => {
-                self.req(now_us, Request::Takeoff { alt_above_home_m })
-            }
+            VehicleCommand::Takeoff {
+                alt_above_home_m, ..
+            } => self.req(now_us, Request::Takeoff { alt_above_home_m }),
             VehicleCommand::Land => self.req(now_us, Request::Land),
             VehicleCommand::ReturnToLaunch => self.req(now_us, Request::SetMode(FlightMode::Rtl)),
             VehicleCommand::SetMode(m) => {
@@ -233,7 +248,11 @@ impl VehicleApi for Runtime {
                 });
                 self.vehicle.set_attitude_target(
                     now_us,
-                    AttitudeTarget { q_ned_frd: a.q_ned_frd, omega_frd: omega, thrust_body: a.thrust_frd },
+                    AttitudeTarget {
+                        q_ned_frd: a.q_ned_frd,
+                        omega_frd: omega,
+                        thrust_body: a.thrust_frd,
+                    },
                 );
             }
             OffboardSetpoint::Pose(p) => {
@@ -285,7 +304,10 @@ impl VehicleApi for Runtime {
             self.apply_failed_mask(params);
         }
         for r in refused {
-            self.say(Severity::Warning, format!("{r}: value refused, default kept"));
+            self.say(
+                Severity::Warning,
+                format!("{r}: value refused, default kept"),
+            );
         }
     }
 

@@ -68,28 +68,45 @@ mod tests {
         let d = VehicleConfig::default();
         let mut missing = vec![];
         let mut differ = vec![];
-        let check = |name: &'static str, default: f64, missing: &mut Vec<_>, differ: &mut Vec<_>| {
-            match store.get(name) {
-                None => missing.push(name),
-                Some(v) => {
-                    let v = v.as_f64();
-                    if (v - default).abs() > 1e-6 * default.abs().max(1e-6) {
-                        differ.push((name, v, default));
+        let check =
+            |name: &'static str, default: f64, missing: &mut Vec<_>, differ: &mut Vec<_>| {
+                match store.get(name) {
+                    None => missing.push(name),
+                    Some(v) => {
+                        let v = v.as_f64();
+                        if (v - default).abs() > 1e-6 * default.abs().max(1e-6) {
+                            differ.push((name, v, default));
+                        }
                     }
                 }
-            }
-        };
+            };
         for s in SMC_PARAMS.iter() {
-            check(s.name, d.smc.get(s.name).expect("smc"), &mut missing, &mut differ);
+            check(
+                s.name,
+                d.smc.get(s.name).expect("smc"),
+                &mut missing,
+                &mut differ,
+            );
         }
         for s in ALLOCATOR_PARAMS.iter() {
-            check(s.name, d.allocator.get(s.name).expect("alloc"), &mut missing, &mut differ);
+            check(
+                s.name,
+                d.allocator.get(s.name).expect("alloc"),
+                &mut missing,
+                &mut differ,
+            );
         }
         for s in estimator::PARAMS {
             check(s.name, (s.get)(&d.estimator), &mut missing, &mut differ);
         }
-        assert!(missing.is_empty(), "not in the parameter registry: {missing:?}");
-        assert!(differ.is_empty(), "registry defaults differ from the stage defaults: {differ:?}");
+        assert!(
+            missing.is_empty(),
+            "not in the parameter registry: {missing:?}"
+        );
+        assert!(
+            differ.is_empty(),
+            "registry defaults differ from the stage defaults: {differ:?}"
+        );
         let (_, refused) = vehicle_config(&store);
         assert!(refused.is_empty(), "{refused:?}");
     }

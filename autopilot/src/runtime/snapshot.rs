@@ -11,7 +11,11 @@ use crate::link::{
 };
 
 fn bits(present: bool) -> SensorBits {
-    if present { SensorBits::OK } else { SensorBits::ABSENT }
+    if present {
+        SensorBits::OK
+    } else {
+        SensorBits::ABSENT
+    }
 }
 
 /// Build the snapshot for one poll.
@@ -87,9 +91,11 @@ pub fn build(rt: &Runtime) -> VehicleSnapshot {
     snap.imu = inputs.map(|i| i.imu);
     snap.mag = inputs.and_then(|i| i.mag);
     snap.baro = inputs.and_then(|i| i.baro);
-    snap.gps = inputs
-        .and_then(|i| i.gps)
-        .map(|g| GpsState { sample: g, fix_type: 3, satellites: 12 });
+    snap.gps = inputs.and_then(|i| i.gps).map(|g| GpsState {
+        sample: g,
+        fix_type: 3,
+        satellites: 12,
+    });
     snap.sensors = SensorHealth {
         gyro: bits(inputs.is_some()),
         accel: bits(inputs.is_some()),
