@@ -18,9 +18,8 @@ import pytest
 from harness import processes
 
 MANEUVERS = Path(__file__).resolve().parents[1] / "missions" / "maneuvers"
-# Same-direction flips about x and y lose tracking while the on-axis shafts unwind
-# (README, Known limits; in-process closed-loop figures in the issue notes).
-KNOWN_LIMITS = {"flips_x", "flips_y"}
+# Maneuvers known not to meet their file's tolerance (README, Known limits): none today.
+KNOWN_LIMITS: set = set()
 
 
 def segments(mission):

@@ -171,13 +171,11 @@ fn upside_down_hover() {
 }
 
 #[test]
-#[ignore = "known limit: same-direction flips about a horizontal arm axis lose tracking while the two on-axis shafts unwind (README, Known limits); run with --ignored"]
 fn flips_x() {
     assert_file_tolerances("flips_x.toml");
 }
 
 #[test]
-#[ignore = "known limit: same-direction flips about a horizontal arm axis lose tracking while the two on-axis shafts unwind (README, Known limits); run with --ignored"]
 fn flips_y() {
     assert_file_tolerances("flips_y.toml");
 }

@@ -143,7 +143,9 @@ fn triple_flips_rotate_1080_degrees_continuously() {
         let flip = &m.segments()[1];
         let angle = travelled_angle(&m, flip.t_start_s, flip.t_end_s()).to_degrees();
         assert!((angle - 1080.0).abs() < 0.01, "flips_{ax}: {angle}°");
-        // The rate is about the body axis throughout, at 90 °/s in the cruise.
+        // The rate is about the body axis throughout, at 1080° / (duration − one 1 s ramp) in
+        // the cruise (each 1 s blend covers half a second's worth of cruise).
+        let rate_deg_s = 1080.0 / (flip.duration_s - 1.0);
         let mid = m.reference_at(flip.t_start_s + flip.duration_s / 2.0);
         let axis = match ax {
             "x" => Vector3::x(),
@@ -151,14 +153,14 @@ fn triple_flips_rotate_1080_degrees_continuously() {
             _ => Vector3::z(),
         };
         assert!(
-            (mid.omega_frd - axis * 90f64.to_radians()).norm() < 1e-9,
+            (mid.omega_frd - axis * rate_deg_s.to_radians()).norm() < 1e-9,
             "{:?}",
             mid.omega_frd
         );
         // Half-way through each turn the vehicle is 180° from the start.
         let q0 = m.initial_pose().1;
-        // The 1 s ramp-in covers 45° (half the cruise rate × 1 s), then 135° at 90 °/s.
-        let t_half = flip.t_start_s + 1.0 + 1.5;
+        // The 1 s ramp-in covers half the cruise rate × 1 s, then the rest at the cruise rate.
+        let t_half = flip.t_start_s + 1.0 + (180.0 - rate_deg_s / 2.0) / rate_deg_s;
         assert!(
             (angle_between(&q0, &m.reference_at(t_half).q_ned_frd).to_degrees() - 180.0).abs()
                 < 1e-6
