@@ -203,11 +203,22 @@ def test_nan_setpoints_refused_in_offboard(stack, vehicle, truth):
         bad_setpoints[k[0] % len(bad_setpoints)]()
         k[0] += 1
 
+    def good_with_nan_ignored():
+        # NaN only in fields the mask says to ignore (velocity, acceleration, yaw, yaw rate):
+        # valid, as PX4 reads them (some clients fill unused fields with NaN).
+        mav.set_position_target_local_ned_send(0, ts, 1, 1, mask_pos, *hover,
+                                               NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
+        last_good[0] = gcs.fresh_truth(truth).time_usec * 1e-6
+
     w = Watch(vehicle, truth)
     # Prime the stream, then switch (PX4 refuses OFFBOARD without a fresh setpoint).
     w.run_for(0.5, each=good)
     assert vehicle.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
     w.run_for(1.0, each=good)
+    # Not over-strict: 2.5 s (> COM_OF_LOSS_T) of setpoints with NaN in ignored fields only
+    # keep OFFBOARD alive.
+    window = w.run_for(2.5, each=good_with_nan_ignored)
+    _assert_kept_flying(w, ref_alt, window, "OFFBOARD")
 
     # Phase 1: every bad kind, 3 per valid setpoint, for 4 s of vehicle time.
     def mixed():

@@ -116,6 +116,12 @@ def test_refused_upload_keeps_the_old_plan(stack, vehicle):
     assert ack is not None and ack.type in (M.MAV_MISSION_INVALID_PARAM5_X,
                                             M.MAV_MISSION_INVALID_PARAM6_Y), f"ACK {ack.type}"
 
+    # A waypoint without an altitude (NaN z) is refused as param 7.
+    nan_z = _plan()[:2]
+    nan_z[1] = gcs.mission_item_int(1, M.MAV_CMD_NAV_WAYPOINT, HOME_LAT_E7 + 180, HOME_LON_E7, NAN)
+    ack, _ = gcs.upload_mission(vehicle, nan_z)
+    assert ack is not None and ack.type == M.MAV_MISSION_INVALID_PARAM7, f"ACK {ack and ack.type}"
+
     got = gcs.download_mission(vehicle)
     assert got is not None
     _assert_items_equal(plan, got)

@@ -68,9 +68,11 @@ def test_param_set_survives_restart(stack, vehicle):
     assert m is not None and m.param_type == M.MAV_PARAM_TYPE_INT32
     assert gcs.decode_param(m.param_value, m.param_type) == int_value
 
-    # Out of range: refused, answered with the unchanged value (not silence).
-    m = gcs.set_param(vehicle, float_name, 1000.0, M.MAV_PARAM_TYPE_REAL32)
-    assert m is not None and m.param_value == float_value, "out-of-range set changed the value"
+    # Out of range, NaN, infinite: refused, answered with the unchanged value (not silence).
+    for bad in (1000.0, float("nan"), float("inf")):
+        m = gcs.set_param(vehicle, float_name, bad, M.MAV_PARAM_TYPE_REAL32)
+        assert m is not None, f"PARAM_SET {bad} not answered"
+        assert m.param_value == float_value, f"PARAM_SET {bad} changed the value"
 
     # The file holds the new values (written atomically before the restart).
     text = stack.params_file.read_text()
