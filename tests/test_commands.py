@@ -133,11 +133,6 @@ def _home_after_arming(v, timeout=10.0):
     return None
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "autopilot bug: HOME_POSITION is never moved to the arming point. PX4 sets home where the "
-    "vehicle arms; here it stays at the local origin (altitude 10.0 m, z 0) while the "
-    "vehicle's centre rests ~0.45 m above it (ground truth), so HOME_POSITION.altitude is "
-    "0.45 m low after arming"))
 def test_home_position_is_the_arming_point(stack, vehicle, truth):
     truth.wait()
     vehicle.wait_sim(0.5)
@@ -155,10 +150,6 @@ def test_home_position_is_the_arming_point(stack, vehicle, truth):
         f"{origin_amsl + ground_up:.3f} m AMSL"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "autopilot bug: NAV_TAKEOFF p7 (AMSL, PX4 semantics) is converted with the home altitude "
-    "(origin, 10.0 m) but flown above the arming point (guidance ground_z, ~0.45 m above the "
-    "origin), so p7 = home + 2.0 flies to home + 2.45 m AMSL: 0.45 m too high"))
 def test_takeoff_p7_is_an_amsl_altitude(stack, vehicle, truth):
     """What QGC's PX4 plugin and MAVProxy's `takeoff` send: p7 = the wanted altitude AMSL."""
     truth.wait()

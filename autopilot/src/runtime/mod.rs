@@ -53,6 +53,8 @@ pub struct Runtime {
     reached_count: u32,
     last_reached: Option<u16>,
     battery_consumed_mah: f64,
+    was_armed: bool,
+    home_set: bool,
 }
 
 impl Runtime {
@@ -69,6 +71,8 @@ impl Runtime {
             reached_count: 0,
             last_reached: None,
             battery_consumed_mah: 0.0,
+            was_armed: false,
+            home_set: false,
         }
     }
 
@@ -89,6 +93,17 @@ impl Runtime {
             .map_or(0.0, |i| now_us.saturating_sub(i.imu.time_us) as f64 / 3.6e9);
         let out = self.vehicle.step(now_us, inputs);
         self.last_inputs = Some(*inputs);
+        // PX4 sets home where the vehicle arms: take-off altitudes (AMSL) and RTL refer to it.
+        // It is first set at the first valid position (PX4 does so at the first fix), so a
+        // take-off commanded before arming (QGC's order) already refers to the ground.
+        let armed = self.vehicle.armed();
+        let est = self.vehicle.status().estimate;
+        if (armed && !self.was_armed) || (!self.home_set && est.position_valid) {
+            self.home_set = true;
+            let p = self.vehicle.status().estimate.p_ned;
+            self.home = self.origin.from_ned(&p);
+        }
+        self.was_armed = armed;
         let thrust_n: f64 = out.thrust_n.iter().sum();
         self.battery_consumed_mah += snapshot::battery_current_a(thrust_n) * dt_h * 1000.0;
         if let Some(seq) = self.vehicle.status().guidance.item_reached {
