@@ -141,7 +141,7 @@ pub struct FlyArgs {
     #[arg(long, value_name = "MS", default_value = "10", value_parser = non_negative)]
     pub lookahead_ms: f64,
     /// Fly as a plain ground station, outside the lockstep: without this the autopilot's
-    /// simulator link runs through a gate that keeps the vehicle within 0.1 s of sim time of
+    /// simulator link runs through a gate that keeps the vehicle within 0.03 s of sim time of
     /// our setpoint stream (`runner::gate`), which makes `max` and stalls of this process
     /// harmless.
     #[arg(long)]

@@ -61,7 +61,7 @@ impl FlightConfig {
             connect_timeout_wall_s: 30.0,
             stall_timeout_wall_s: 10.0,
             ack_timeout_wall_s: 1.0,
-            gate_lead_s: 0.1,
+            gate_lead_s: 0.03,
         }
     }
 }
