@@ -85,20 +85,6 @@ impl FlightMode {
     pub fn is_gcs_loss_relevant(self) -> bool {
         !matches!(self, Self::Land | Self::Termination)
     }
-
-    /// HEARTBEAT base_mode flags besides ARMED and CUSTOM (AUTO|GUIDED|STABILIZE as PX4).
-    pub fn px4_base_mode_flags(self) -> u8 {
-        const STABILIZE: u8 = 16;
-        const GUIDED: u8 = 8;
-        const AUTO: u8 = 4;
-        match self {
-            Self::Hold | Self::Takeoff | Self::Land | Self::Rtl | Self::Mission => {
-                AUTO | GUIDED | STABILIZE
-            }
-            Self::Offboard | Self::Position => GUIDED | STABILIZE,
-            Self::Termination | Self::Unsupported => 0,
-        }
-    }
 }
 
 /// What a failsafe does (PX4 `COM_OBL_ACT` / `NAV_DLL_ACT` numbering is mapped by the params).

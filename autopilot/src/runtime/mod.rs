@@ -21,22 +21,11 @@ use crate::link::{
     CommandResult, GcsServer, GeoPoint, HomeRequest, OffboardSetpoint, Severity, StatusText,
     VehicleApi, VehicleCommand, VehicleSnapshot,
 };
-use crate::mission::MissionItem;
+use crate::mission::{MissionItem, cmd};
 use crate::params::ParamStore;
 use crate::plant::{PlantError, PlantLink};
 use crate::types::{PoseReference, SensorInputs};
 use crate::vehicle::Vehicle;
-
-/// MAV_CMD numbers the mission converter understands.
-mod cmd {
-    pub const NAV_WAYPOINT: u16 = 16;
-    pub const NAV_LOITER_TIME: u16 = 19;
-    pub const NAV_RETURN_TO_LAUNCH: u16 = 20;
-    pub const NAV_LAND: u16 = 21;
-    pub const NAV_TAKEOFF: u16 = 22;
-    pub const DO_CHANGE_SPEED: u16 = 178;
-    pub const AIRBALL_NAV_POSE: u16 = 52100;
-}
 
 /// The vehicle as the links see it.
 #[derive(Debug)]
@@ -110,8 +99,13 @@ impl Runtime {
             self.reached_count += 1;
             self.last_reached = Some(seq);
         }
-        let events: Vec<Event> = self.vehicle.take_events().collect();
-        for e in events {
+        // The commander records at most 8 events per tick; copy them out without allocating
+        // (the control tick stays heap-free).
+        let mut events = [None; 8];
+        for (slot, e) in events.iter_mut().zip(self.vehicle.take_events()) {
+            *slot = Some(e);
+        }
+        for e in events.into_iter().flatten() {
             match e {
                 Event::Armed => self.say(Severity::Info, "Armed"),
                 Event::Disarmed(why) => self.say(Severity::Info, format!("Disarmed: {why}")),
@@ -280,15 +274,8 @@ impl VehicleApi for Runtime {
                     omega_frd: p.omega_frd.unwrap_or_else(Vector3::zeros),
                     omega_dot_frd: Vector3::zeros(),
                 };
-                // The sender stamps the reference with the vehicle time it is for; bridge the
-                // link latency (or the sender's lookahead) by extrapolating along its own
-                // derivatives, at most 0.2 s either way.
                 if let Some(t_ms) = p.time_boot_ms {
-                    let dt = ((now_us as f64 * 1e-3) - f64::from(t_ms)) * 1e-3;
-                    let dt = if dt.abs() <= 0.2 { dt } else { 0.0 };
-                    r.p_ned += r.v_ned * dt + r.a_ned * (0.5 * dt * dt);
-                    r.v_ned += r.a_ned * dt;
-                    r.q_ned_frd *= UnitQuaternion::from_scaled_axis(r.omega_frd * dt);
+                    r = bridge_latency(&r, now_us, t_ms);
                 }
                 self.vehicle.set_pose_target(now_us, r);
             }
@@ -345,6 +332,24 @@ impl Runtime {
         }
     }
 }
+
+/// The sender stamps a pose reference with the vehicle time it is for (`t_ms`); bridge the link
+/// latency (or the sender's lookahead) by extrapolating along the reference's own derivatives
+/// to `now_us`. Beyond 0.2 s either way the stamp is not trusted and the pose flies as sent.
+pub fn bridge_latency(r: &PoseReference, now_us: u64, t_ms: u32) -> PoseReference {
+    let dt = (now_us as f64 * 1e-3 - f64::from(t_ms)) * 1e-3;
+    if dt.abs() > MAX_EXTRAPOLATION_S {
+        return *r;
+    }
+    let mut out = *r;
+    out.p_ned += r.v_ned * dt + r.a_ned * (0.5 * dt * dt);
+    out.v_ned += r.a_ned * dt;
+    out.q_ned_frd *= UnitQuaternion::from_scaled_axis(r.omega_frd * dt);
+    out
+}
+
+/// Largest stamp offset [s] a pose setpoint is extrapolated over.
+pub const MAX_EXTRAPOLATION_S: f64 = 0.2;
 
 /// Loop statistics printed on exit.
 #[derive(Debug, Clone, Copy, Default)]
@@ -409,4 +414,31 @@ pub fn run(
     }
     stats.wall_s = wall0.elapsed().as_secs_f64();
     stats
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pose_setpoints_are_extrapolated_along_their_derivatives_within_the_cap() {
+        let mut r = PoseReference::hold(Vector3::new(1.0, 0.0, -3.0), UnitQuaternion::identity());
+        r.v_ned = Vector3::new(1.0, 0.0, 0.0);
+        r.a_ned = Vector3::new(0.0, 2.0, 0.0);
+        r.omega_frd = Vector3::new(0.0, 0.5, 0.0);
+        // Stamped for 10.000 s, flown at 10.100 s: 0.1 s of latency to bridge.
+        let e = bridge_latency(&r, 10_100_000, 10_000);
+        assert!(
+            (e.p_ned - Vector3::new(1.1, 0.01, -3.0)).norm() < 1e-12,
+            "{:?}",
+            e.p_ned
+        );
+        assert!((e.v_ned - Vector3::new(1.0, 0.2, 0.0)).norm() < 1e-12);
+        assert!((e.q_ned_frd.angle() - 0.05).abs() < 1e-12);
+        // A lookahead (stamp in the future) runs backwards.
+        let b = bridge_latency(&r, 9_990_000, 10_000);
+        assert!((b.p_ned.x - 0.99).abs() < 1e-12);
+        // Beyond 0.2 s the stamp is not trusted.
+        assert_eq!(bridge_latency(&r, 10_300_000, 10_000), r);
+    }
 }
