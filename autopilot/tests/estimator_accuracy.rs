@@ -93,7 +93,13 @@ fn latency_compensation_matters_in_flight() {
 
 #[test]
 fn tumbling_flight_gps_only() {
-    let mut rig = Rig::new(15, EstimatorConfig::default());
+    // An in-air start: the estimator has no ground phase in which GPS could pass its
+    // EKF_GPS_CHK_T hold, and accelerometer tilt is wrong under thrust, so GPS is taken at once.
+    let cfg = EstimatorConfig {
+        gps_check_s: 0.0,
+        ..Default::default()
+    };
+    let mut rig = Rig::new(15, cfg);
     rig.start_in_air(&airborne_state());
     let hover = hover_throttle(&rig.sim);
     let e = rig.run(6.0, 2.0, Feed::NO_MOCAP, tumble_command(hover));

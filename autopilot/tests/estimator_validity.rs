@@ -193,3 +193,41 @@ fn one_update_is_cheap() {
     let limit = if cfg!(debug_assertions) { 40.0 } else { 2.0 };
     assert!(mean_us < limit, "{mean_us} µs");
 }
+
+/// Tick until the position first reads valid; returns that estimate's time [s] and its error [m].
+fn first_valid_position(rig: &mut Rig, feed_at: impl Fn(f64) -> Feed, limit_s: f64) -> (f64, f64) {
+    loop {
+        let t = rig.sim.time_us() as f64 * 1e-6;
+        assert!(t < limit_s, "position never became valid");
+        let (e, truth) = rig.tick(feed_at(t));
+        if e.position_valid {
+            return (e.time_us as f64 * 1e-6, (e.p_ned - truth.p_ned).norm());
+        }
+    }
+}
+
+#[test]
+fn gps_alone_places_the_estimate_only_after_its_check_time() {
+    let mut rig = Rig::new(24, EstimatorConfig::default());
+    let (t, err) = first_valid_position(&mut rig, |_| Feed::NO_MOCAP, 3.0);
+    println!("GPS only: position valid at {t:.3} s, {err:.3} m off");
+    // EKF_GPS_CHK_T 1 s from the first fix (sim time 0), then the next 10 Hz fix.
+    assert!((1.0..=1.15).contains(&t), "{t}");
+    assert!(rig.est.counters().gps_held >= 9, "{:?}", rig.est.counters());
+}
+
+#[test]
+fn a_late_mocap_stream_not_gps_gives_the_first_valid_position_on_the_ground() {
+    // The flake this guards against: GPS (0.3 m, and its height ~0.5 m off the resting sphere)
+    // placed the estimate before mocap started, and a ground station took that as the resting
+    // pose. Mocap starts 0.3 s after GPS here.
+    let mut rig = Rig::new(25, EstimatorConfig::default());
+    let (t, err) = first_valid_position(
+        &mut rig,
+        |t| if t < 0.3 { Feed::NO_MOCAP } else { Feed::ALL },
+        3.0,
+    );
+    println!("mocap from 0.3 s: position valid at {t:.3} s, {:.2} mm off", err * 1e3);
+    assert!(t < 0.4 && err < 0.005, "t {t}, error {err} m");
+    assert_eq!(rig.est.counters().gps_fused, 0);
+}

@@ -57,6 +57,10 @@ pub struct EstimatorConfig {
     pub gps_delay_s: f64,
     /// EKF_GPS_GATE: innovation gate [σ]. Default 5.
     pub gps_gate_sigma: f64,
+    /// EKF_GPS_CHK_T: GPS must arrive this long without a break before it may first place the
+    /// estimate [s]. Default 1.0 (PX4 EKF2 waits 10 s for its GPS checks; the simulator's
+    /// receiver has no start-up transient, so one second only has to outlast mocap start-up).
+    pub gps_check_s: f64,
 
     /// EKF_BARO_NOISE: barometric altitude noise, 1σ [m]. Default 0.2.
     pub baro_noise_m: f64,
@@ -106,6 +110,7 @@ impl Default for EstimatorConfig {
             gps_vel_noise_m_s: 0.05,
             gps_delay_s: 0.0,
             gps_gate_sigma: 5.0,
+            gps_check_s: 1.0,
             baro_noise_m: 0.2,
             mag_heading_noise_rad: 0.05,
             mag_declination_rad: (-0.04f64).atan2(0.24),
@@ -225,6 +230,7 @@ pub const PARAMS: &[ParamSpec] = &[
     param!("EKF_GPS_V_NOISE", "m/s", 0.001, 10.0, gps_vel_noise_m_s),
     param!("EKF_GPS_DELAY", "s", 0.0, 0.2, gps_delay_s),
     param!("EKF_GPS_GATE", "sigma", 1.0, 1e3, gps_gate_sigma),
+    param!("EKF_GPS_CHK_T", "s", 0.0, 60.0, gps_check_s),
     param!("EKF_BARO_NOISE", "m", 0.001, 100.0, baro_noise_m),
     param!("EKF_MAG_NOISE", "rad", 1e-4, 10.0, mag_heading_noise_rad),
     param!("EKF_MAG_DECL", "rad", -3.2, 3.2, mag_declination_rad),

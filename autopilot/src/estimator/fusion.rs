@@ -44,8 +44,11 @@ impl Estimator {
             let finite = is_finite3(&g.p_ned) && is_finite3(&g.v_ned);
             if !finite || !g.h_acc_m.is_finite() || !g.v_acc_m.is_finite() {
                 self.counters.bad_samples += 1;
-            } else if !mocap {
-                self.fuse_gps(g, now);
+            } else {
+                self.note_gps_receipt(now);
+                if !mocap {
+                    self.fuse_gps(g, now);
+                }
             }
         }
         if let Some(b) = &inputs.baro {
@@ -161,8 +164,30 @@ impl Estimator {
         self.last_att_fix_us = Some(t);
     }
 
+    /// Track how long GPS has been arriving without a break longer than EKF_POS_TOUT.
+    fn note_gps_receipt(&mut self, now: u64) {
+        let gap_us = (self.cfg.pos_timeout_s * 1e6) as u64;
+        self.gps_run_us = match self.gps_run_us {
+            Some((start, last)) if now.saturating_sub(last) <= gap_us => Some((start, now)),
+            _ => Some((now, now)),
+        };
+    }
+
+    /// GPS may first align the estimate only after it has arrived for EKF_GPS_CHK_T without a
+    /// break (PX4 EKF2 likewise waits for its GPS checks to pass for a while): a receiver's
+    /// first fixes are its worst, and a mocap stream starting a few ticks later must not find
+    /// the vehicle already placed (and reported valid) by a 0.3 m GPS fix.
+    fn gps_settled(&self, now: u64) -> bool {
+        self.gps_run_us
+            .is_some_and(|(start, _)| secs(now.saturating_sub(start)) >= self.cfg.gps_check_s)
+    }
+
     fn fuse_gps(&mut self, g: &GpsSample, now: u64) {
         let cfg = self.cfg;
+        if !self.gps_aligned && !self.gps_settled(now) {
+            self.counters.gps_held += 1;
+            return;
+        }
         let t = g
             .time_us
             .min(now)

@@ -77,6 +77,8 @@ pub struct EstimatorCounters {
     pub gps_fused: u64,
     /// GPS fixes refused by the gate.
     pub gps_rejected: u64,
+    /// GPS fixes not yet used because GPS has not been received for EKF_GPS_CHK_T.
+    pub gps_held: u64,
     /// Barometer samples fused.
     pub baro_fused: u64,
     /// Magnetometer headings fused.
@@ -127,6 +129,8 @@ pub struct Estimator {
     gps_rejects: u32,
     last_mocap_us: Option<u64>,
     last_gps_us: Option<u64>,
+    /// Start and latest receipt [µs] of the current unbroken run of finite GPS fixes.
+    gps_run_us: Option<(u64, u64)>,
     last_pos_fix_us: Option<u64>,
     last_att_fix_us: Option<u64>,
     last_baro_us: Option<u64>,
@@ -158,6 +162,7 @@ impl Estimator {
             gps_rejects: 0,
             last_mocap_us: None,
             last_gps_us: None,
+            gps_run_us: None,
             last_pos_fix_us: None,
             last_att_fix_us: None,
             last_baro_us: None,
