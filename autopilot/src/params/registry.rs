@@ -79,6 +79,10 @@ pub const BASE_PARAMS: &[ParamDef] = &[
     i("MAV_SYS_ID", 1.0, 1.0, 250.0, "", "MAVLink system id (takes effect at restart; SITL uses 1 + instance)"),
     i("SYS_AUTOSTART", 52000.0, 0.0, 9_999_999.0, "", "Airframe id; non-zero tells QGC the airframe is set up (52000 = Air-Ball)"),
     i("COM_RC_IN_MODE", 1.0, 0.0, 4.0, "", "RC input mode (PX4 SITL: 1 = joystick only; Air-Ball has no RC)"),
+    i("MAV_SIGN_CFG", 1.0, 0.0, 2.0, "", "MAVLink 2 signing once a key is set: 0 optional, 1 required except on the trusted setup link, 2 always required"),
+    i("SYSID_ENFORCE", 0.0, 0.0, 1.0, "", "1: refuse commands, setpoints and writes from any system id but SYSID_MYGCS (ArduPilot semantics)"),
+    i("SYSID_MYGCS", 255.0, 1.0, 255.0, "", "System id of the ground station allowed to command when SYSID_ENFORCE is 1"),
+    i("SYS_FAILURE_EN", 0.0, 0.0, 1.0, "", "1: accept MAV_CMD_INJECT_FAILURE and pass it to the simulator (PX4 semantics)"),
     // --- Commander and failsafes (PX4 commander_params.c semantics).
     f("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "s", "Offboard setpoint loss timeout"),
     i("COM_OBL_RC_ACT", 0.0, 0.0, 7.0, "", "Offboard loss action: 0 Position, 1 Altitude, 2 Manual, 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
@@ -105,6 +109,11 @@ pub const BASE_PARAMS: &[ParamDef] = &[
     // --- Control allocation: rotor failure (the stage tunables SMC_*, CA_*, EKF_* follow
     // the fixed table, generated from the stages' own tables; see `params()`).
     i("CA_FAILED_MASK", 0.0, 0.0, 63.0, "", "Rotors marked failed (bit i = rotor i+1); allocation reconfigures"),
+    // --- Actuator failure detection (PX4 FD_ACT_* names; Air-Ball compares RPM and shaft feedback).
+    i("FD_ACT_EN", 1.0, 0.0, 1.0, "", "Detect failed rotors and stuck servos from actuator feedback and reconfigure the allocation"),
+    i("FD_ACT_MOT_TOUT", 100.0, 10.0, 10000.0, "ms", "A rotor's RPM must miss its command for this long before it is declared failed"),
+    f("FD_ACT_MOT_THR", 0.3, 0.05, 1.0, "", "Rotor failed when RPM falls below command by more than this fraction of maximum RPM"),
+    f("FD_ACT_SRV_TOL", 20.0, 1.0, 180.0, "deg", "Servo stuck when its shaft misses the command by more than this after FD_ACT_MOT_TOUT"),
     // --- Home (local NED origin).
     f("HOME_LAT", 28.0653, -90.0, 90.0, "deg", "Home latitude (float32: ~0.2 m resolution)"),
     f("HOME_LON", -80.6236, -180.0, 180.0, "deg", "Home longitude"),
