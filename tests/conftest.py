@@ -1,6 +1,7 @@
 """pytest fixtures: start `airball-sitl` and `airball-autopilot` on per-test instance ports.
 
-Each test gets its own instance number (1-9, cycling; tests run one at a time), its own
+Each test gets its own instance number (1-9 cycling, or from AIRBALL_INSTANCE_BASE on so that
+two suites can run side by side on one machine; tests run one at a time), its own
 parameter file and log directory. Only the processes a fixture started are stopped, by PID.
 A failed test keeps its logs under `tests/logs/<test name>/`.
 """
@@ -18,7 +19,8 @@ from harness import processes  # noqa: E402
 from harness.vehicle import Truth, Vehicle  # noqa: E402
 
 LOG_ROOT = Path(__file__).resolve().parent / "logs"
-_instances = itertools.cycle(range(1, 10))
+_INSTANCE_BASE = int(os.environ.get("AIRBALL_INSTANCE_BASE", "1"))
+_instances = itertools.cycle(range(_INSTANCE_BASE, _INSTANCE_BASE + 9))
 
 
 @pytest.hookimpl(tryfirst=True, hookwrapper=True)
