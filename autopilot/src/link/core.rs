@@ -13,7 +13,7 @@ use super::setpoint::{
 use super::streams::{IntervalError, LinkKind, StreamTable};
 use super::telemetry::{self, TelemetryContext};
 use super::vehicle::{Px4Mode, Severity, SystemStatus, VehicleApi, VehicleSnapshot};
-use super::wire::{FrameError, Reader, RxFrame};
+use super::wire::{FrameError, Reader, RxFrame, parse_datagram};
 use crate::link::geo::GeoPoint;
 use crate::mission::{MissionConfig, MissionItem, MissionProtocol, MissionType};
 use crate::params::{ParamPersistence, ParamProtocol, ParamStore, ParamStreamConfig, param_name};
@@ -247,6 +247,28 @@ impl GcsCore {
         if let Some(l) = self.links.get_mut(link) {
             l.rx.bad_enum += 1;
         }
+    }
+
+    /// Handle one received datagram from `link`: every frame in it is parsed, checked and
+    /// dispatched; framing errors are counted. Returns whether any frame was valid (which is
+    /// what makes a UDP sender a known peer). This is the whole ingress path of a link: the
+    /// socket layer only moves bytes, and the fuzz targets drive this function.
+    pub fn receive_datagram(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        dgram: &[u8],
+        vehicle: &mut dyn VehicleApi,
+    ) -> bool {
+        let mut any = false;
+        parse_datagram(dgram, |r| match r {
+            Ok(f) => {
+                any = true;
+                self.handle_frame(now_us, link, &f, vehicle);
+            }
+            Err(e) => self.frame_error(link, e),
+        });
+        any
     }
 
     /// Handle one received frame from `link`.

@@ -7,7 +7,6 @@ use super::outbox::LinkId;
 use super::streams::LinkKind;
 use super::udp::{TxStats, UdpEndpoint, UdpLink};
 use super::vehicle::VehicleApi;
-use super::wire::parse_datagram;
 use crate::params::{ParamPersistence, ParamStore};
 
 /// Link configuration (Copy).
@@ -105,17 +104,7 @@ impl GcsServer {
         self.core.begin(vehicle);
         let core = &mut self.core;
         for (i, link) in self.links.iter_mut().enumerate() {
-            link.receive(now_us, |dgram| {
-                let mut any = false;
-                parse_datagram(dgram, |r| match r {
-                    Ok(f) => {
-                        any = true;
-                        core.handle_frame(now_us, i, &f, vehicle);
-                    }
-                    Err(e) => core.frame_error(i, e),
-                });
-                any
-            });
+            link.receive(now_us, |dgram| core.receive_datagram(now_us, i, dgram, vehicle));
             link.expire(now_us, self.cfg.peer_timeout_us);
         }
         self.core.finish(now_us, vehicle);
