@@ -30,6 +30,7 @@
 //! encoded into one reused buffer and written with one `write`, and TCP_NODELAY is set.
 
 pub mod codec;
+pub mod ingress;
 pub mod lockstep;
 pub mod messages;
 mod session;

@@ -1,4 +1,5 @@
-//! One autopilot connection: reading, dispatch, the freewheel/lockstep loop and frame output.
+//! One autopilot connection: reading, the freewheel/lockstep loop and frame output; what each
+//! frame does is [`super::ingress`].
 
 use std::fmt;
 use std::io::{self, Write};
@@ -6,13 +7,12 @@ use std::net::TcpStream;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use mavlink_ext::airball::{HilActuatorControlsFlags, MavCmd, MavMessage, MavModeFlag, MavResult};
-
 use super::codec::Frame;
+use super::ingress::HilIngress;
 use super::lockstep::{Every, LockstepState, Reply};
 use super::messages;
-use super::{HIL_STATE_QUATERNION_ID, MAX_PENDING_OUT, Server};
-use crate::sim::{ActuatorCommand, SensorFrame};
+use super::{MAX_PENDING_OUT, Server};
+use crate::sim::SensorFrame;
 
 /// Why a connection ended.
 #[derive(Debug)]
@@ -251,58 +251,19 @@ impl Server {
         }
     }
 
+    /// Hand one frame to the link ingress and count its lockstep reply.
     fn dispatch(&mut self, frame: Frame, s: &mut Session) {
-        let from = (frame.header.system_id as u8, frame.header.component_id);
-        match frame.msg {
-            MavMessage::HIL_ACTUATOR_CONTROLS(a) => {
-                let armed = a.mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-                self.cmd = if armed {
-                    ActuatorCommand::from_controls(&a.controls)
-                } else {
-                    ActuatorCommand::default()
-                };
-                self.sim.set_command(&self.cmd);
-                self.watchdog.on_command(self.sim.time_us());
-                let lockstep_flag = a
-                    .flags
-                    .contains(HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP);
-                if lockstep_flag || s.lockstep.is_active() {
-                    match s.lockstep.on_controls(a.time_usec) {
-                        Reply::Step => s.pending_steps += 1,
-                        Reply::Drain => self.counters.drained_replies += 1,
-                    }
-                }
-            }
-            MavMessage::COMMAND_LONG(c) => self.on_command(c.command, c.param1, c.param2, from),
-            MavMessage::COMMAND_INT(c) => self.on_command(c.command, c.param1, c.param2, from),
-            // HEARTBEAT and anything else: nothing to do. PX4's first HEARTBEAT is only a
-            // wake-up; frames flow from the connection on.
-            _ => {}
-        }
-    }
-
-    /// Answer a command. The link is point-to-point, so every command is ours whatever its
-    /// target ids. Only SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION is supported.
-    fn on_command(&mut self, command: MavCmd, param1: f32, param2: f32, from: (u8, u8)) {
-        let result = if command != MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
-            || param1 != HIL_STATE_QUATERNION_ID
-        {
-            MavResult::MAV_RESULT_UNSUPPORTED
-        } else if param2 == -1.0 {
-            self.hil_state = None;
-            MavResult::MAV_RESULT_ACCEPTED
-        } else if param2 == 0.0 {
-            // "Default rate": every frame, as Gazebo sends ground truth at full rate.
-            self.hil_state = Some(Every::new(0, self.sim.time_us()));
-            MavResult::MAV_RESULT_ACCEPTED
-        } else if param2.is_finite() && param2 > 0.0 {
-            self.hil_state = Some(Every::new(param2.round() as u64, self.sim.time_us()));
-            MavResult::MAV_RESULT_ACCEPTED
-        } else {
-            MavResult::MAV_RESULT_DENIED
+        let mut ingress = HilIngress {
+            cmd: &mut self.cmd,
+            watchdog: &mut self.watchdog,
+            hil_state: &mut self.hil_state,
+            out: &mut self.writer,
         };
-        self.writer
-            .push(&messages::command_ack(command, result, from));
+        match ingress.handle(frame, &mut self.sim, &mut s.lockstep) {
+            Some(Reply::Step) => s.pending_steps += 1,
+            Some(Reply::Drain) => self.counters.drained_replies += 1,
+            None => {}
+        }
     }
 
     /// Advance one control period and send the frame.
