@@ -58,6 +58,7 @@
 pub mod attitude;
 mod error;
 pub mod file;
+pub mod inproc;
 mod mission;
 mod parse;
 pub mod path;
