@@ -381,6 +381,8 @@ impl Server {
             && truth.due(frame.time_us)
         {
             truth.send(&self.sim.truth());
+            // Fault injection from tests on the truth socket (crate::faults).
+            truth.poll_commands(&mut self.sim);
         }
         frame
     }

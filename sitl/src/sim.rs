@@ -157,6 +157,7 @@ mod plant;
 
 use crate::airframe::Airframe;
 use crate::environment::GeoProjection;
+use crate::faults::{FaultChange, Faults};
 use crate::geometry::ROTORS;
 use crate::rotor::ThrustCurve;
 use crate::sensors::Sensors;
@@ -217,6 +218,8 @@ pub struct Simulator {
     plant: plant::Plant,
     sensors: Sensors,
     geo: GeoProjection,
+    /// Injected faults ([`crate::faults`]); rotor failures are mirrored in the plant.
+    faults: Faults,
 }
 
 impl Simulator {
@@ -253,13 +256,15 @@ impl Simulator {
             cmd_rpm: [0.0; ROTORS],
             plant,
             airframe,
+            faults: Faults::none(),
         })
     }
 
     /// Back to the state of [`Simulator::new`] with the same airframe, seed and rate: time 0,
-    /// at rest on the ground, zero command, fresh sensor noise streams.
+    /// at rest on the ground, zero command, fresh sensor noise streams, no fault.
     pub fn reset(&mut self) {
         self.time_us = 0;
+        self.faults = Faults::none();
         self.cmd = ActuatorCommand::default();
         self.cmd_rpm = [0.0; ROTORS];
         self.plant.reset();
@@ -286,8 +291,46 @@ impl Simulator {
 
     /// Fail (or restore) rotor `index` (0..5): a failed rotor ignores its command and spins down.
     pub fn set_rotor_failed(&mut self, index: usize, failed: bool) {
-        if let Some(f) = self.plant.rotor_failed.get_mut(index) {
-            *f = failed;
+        self.apply_fault(FaultChange::Rotor(Some(index), failed));
+    }
+
+    /// Stick (or release) the servo of rotor `index` (0..5): its shaft holds the angle it has now.
+    pub fn set_servo_stuck(&mut self, index: usize, stuck: bool) {
+        self.apply_fault(FaultChange::Servo(Some(index), stuck));
+    }
+
+    /// The faults in force.
+    pub fn faults(&self) -> Faults {
+        self.faults
+    }
+
+    /// Replace the whole fault state (out-of-range indices cannot occur: the arrays are sized).
+    pub fn set_faults(&mut self, faults: Faults) {
+        self.faults = faults;
+        self.plant.rotor_failed = faults.rotor_off;
+    }
+
+    /// Apply one fault change (e.g. decoded from MAV_CMD_INJECT_FAILURE).
+    pub fn apply_fault(&mut self, change: FaultChange) {
+        let mut f = self.faults;
+        change.apply_to(&mut f);
+        self.set_faults(f);
+    }
+
+    /// Handle MAV_CMD_INJECT_FAILURE parameters 1-3 (unit, type, instance; [`crate::faults`]):
+    /// apply the change and return the COMMAND_ACK result.
+    pub fn inject_failure(
+        &mut self,
+        param1: f32,
+        param2: f32,
+        param3: f32,
+    ) -> mavlink_ext::airball::MavResult {
+        match crate::faults::decode_inject_failure(param1, param2, param3) {
+            Ok(change) => {
+                self.apply_fault(change);
+                mavlink_ext::airball::MavResult::MAV_RESULT_ACCEPTED
+            }
+            Err(refusal) => refusal.result(),
         }
     }
 
@@ -324,7 +367,23 @@ impl Simulator {
     /// accumulation and mocap measurement. Allocation-free.
     #[inline]
     pub fn step(&mut self) {
-        self.plant.step(&self.cmd_rpm, &self.cmd.shaft_rad);
+        if self.faults.any_servo_stuck() {
+            // A stuck shaft is commanded to where it is: the servo model then holds it exactly
+            // (zero error, zero rate), whatever the autopilot asks.
+            let mut shaft = self.cmd.shaft_rad;
+            for ((s, &stuck), &now) in shaft
+                .iter_mut()
+                .zip(&self.faults.servo_stuck)
+                .zip(&self.plant.servos.angle_rad)
+            {
+                if stuck {
+                    *s = now;
+                }
+            }
+            self.plant.step(&self.cmd_rpm, &shaft);
+        } else {
+            self.plant.step(&self.cmd_rpm, &self.cmd.shaft_rad);
+        }
         self.time_us += self.dt_us;
         let out = &self.plant.last;
         self.sensors
@@ -396,11 +455,16 @@ impl Simulator {
     /// Sensor frame at the current time: IMU averaged over the steps since the last sample;
     /// magnetometer, barometer, GNSS and mocap as `Some` only when due. Actuator feedback is the
     /// true rotor and servo state.
+    ///
+    /// Dropped sensors ([`Simulator::faults`]) are filtered out here: `None` for mag, baro, GPS
+    /// and mocap, NaN for a missing gyro or accelerometer (the frame still carries the clock).
+    /// The sensors are sampled anyway, so the noise streams, and the flight after the fault
+    /// clears, stay what they would have been.
     pub fn sample_sensors(&mut self) -> SensorFrame {
         let vibration = self.plant.vibration_level();
         let kin = self.plant.state.kin;
         let s = self.sensors.sample(self.time_us, &kin, vibration);
-        SensorFrame {
+        let mut frame = SensorFrame {
             time_us: self.time_us,
             imu: s.imu,
             mag_gauss_frd: s.mag_gauss_frd,
@@ -408,7 +472,22 @@ impl Simulator {
             gps: s.gps,
             mocap: self.sensors.mocap.deliver(self.time_us),
             actuators: self.feedback(),
+        };
+        if self.faults.any() {
+            let f = &self.faults;
+            let nan = Vector3::repeat(f64::NAN);
+            if f.gyro_off {
+                frame.imu.gyro_frd = nan;
+            }
+            if f.accel_off {
+                frame.imu.accel_frd = nan;
+            }
+            frame.mag_gauss_frd = frame.mag_gauss_frd.filter(|_| !f.mag_off);
+            frame.baro = frame.baro.filter(|_| !f.baro_off);
+            frame.gps = frame.gps.filter(|_| !f.gps_off);
+            frame.mocap = frame.mocap.filter(|_| !f.mocap_off);
         }
+        frame
     }
 
     /// Ground truth at the current time (`a_ned` is the mean over the last step).

@@ -50,9 +50,18 @@ impl Default for HeldSensors {
     }
 }
 
-/// HIL_SENSOR for one frame; `fields_updated` has the mag and baro bits only when they updated.
+/// HIL_SENSOR for one frame; `fields_updated` has the mag and baro bits only when they updated,
+/// and the accel / gyro bits only when those are finite (a dropped IMU group is NaN, see
+/// [`crate::faults`]; PX4 then ignores it, as it reads only flagged groups).
 pub fn hil_sensor(frame: &SensorFrame, held: &mut HeldSensors) -> MavMessage {
-    let mut fields = FIELDS_ACCEL | FIELDS_GYRO;
+    let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+    let mut fields = 0;
+    if finite(&frame.imu.accel_frd) {
+        fields |= FIELDS_ACCEL;
+    }
+    if finite(&frame.imu.gyro_frd) {
+        fields |= FIELDS_GYRO;
+    }
     if let Some(m) = frame.mag_gauss_frd {
         held.mag_gauss_frd = m;
         fields |= FIELDS_MAG;
