@@ -13,6 +13,13 @@
 //!
 //! Protocol: PX4 user guide "Simulation" and Gazebo Classic's `gazebo_mavlink_interface.cpp`
 //! (reference/mavlink_compat.md §14.1).
+//!
+//! [`fuzzing`] drives this ingress with arbitrary bytes ([`fuzz_hil`], the fuzz target's and
+//! the replay tests' harness).
+
+pub mod fuzzing;
+
+pub use fuzzing::{HilFuzzReport, fuzz_hil};
 
 use mavlink_ext::airball::{HilActuatorControlsFlags, MavCmd, MavMessage, MavModeFlag, MavResult};
 
