@@ -56,6 +56,7 @@
 //! error statistics (Markdown, JSON) and SVG plots in the manner of the thesis figures.
 
 pub mod attitude;
+pub mod batch;
 mod error;
 pub mod file;
 pub mod inproc;

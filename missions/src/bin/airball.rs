@@ -1,5 +1,6 @@
 //! `airball`: start the Air-Ball SITL for a ground station (`sim`), fly a mission file over
-//! MAVLink and write its report (`fly`), or rebuild a report (`report`).
+//! MAVLink and write its report (`fly`), rebuild a report (`report`), or fly Monte Carlo
+//! campaigns in process (`batch`, `batch-merge`).
 //!
 //! Exit status: 0 pass, 1 a tolerance was missed, 2 bad arguments, 3 error, 130 interrupted.
 
@@ -87,6 +88,12 @@ fn main() -> ExitCode {
                 ExitCode::from(code)
             }
         },
+        CliCommand::Batch(args) => {
+            ExitCode::from(missions::batch::command::batch(&args, &interrupted))
+        }
+        CliCommand::BatchMerge(args) => {
+            ExitCode::from(missions::batch::command::batch_merge(&args))
+        }
         CliCommand::Report(args) => match report_dir(&args.dir) {
             Ok(summary) => {
                 print_summary(&summary);

@@ -71,6 +71,9 @@ pub struct InprocConfig {
     pub land: bool,
     /// Time from the land command to a commanded disarm [s] (default 60).
     pub land_timeout_s: f64,
+    /// Time each stage of the tick ([`InprocStats::stages`]; default false: the clock reads
+    /// cost about 5 % of a tick).
+    pub profile: bool,
 }
 
 impl From<&FlightConfig> for InprocConfig {
@@ -86,6 +89,7 @@ impl From<&FlightConfig> for InprocConfig {
             engage_timeout_s: f.engage_timeout_s,
             land: true,
             land_timeout_s: f.land_timeout_s,
+            profile: false,
         }
     }
 }
@@ -128,6 +132,69 @@ pub struct InprocStats {
     pub setpoints: u64,
     /// Landed and disarmed at the end.
     pub landed: bool,
+    /// Wall time per stage, when profiled ([`InprocConfig::profile`]).
+    pub stages: Option<StageTimes>,
+}
+
+/// Wall time spent in each stage of the loop [s].
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StageTimes {
+    /// Physics steps (rigid body, rotors, servos, IMU accumulation, mocap).
+    pub physics_s: f64,
+    /// Sensor sampling (IMU noise, magnetometer, barometer, GPS, mocap delivery).
+    pub sensors_s: f64,
+    /// Setpoint stream: reference evaluation, latency bridge, heartbeat.
+    pub setpoint_s: f64,
+    /// The vehicle's tick: input conversion, estimator, commander, guidance, controller,
+    /// allocation, output conversion.
+    pub vehicle_s: f64,
+    /// Everything else: log rows, phase checks, scoring.
+    pub other_s: f64,
+}
+
+impl StageTimes {
+    /// Sum of two profiles.
+    pub fn add(&self, o: &StageTimes) -> StageTimes {
+        StageTimes {
+            physics_s: self.physics_s + o.physics_s,
+            sensors_s: self.sensors_s + o.sensors_s,
+            setpoint_s: self.setpoint_s + o.setpoint_s,
+            vehicle_s: self.vehicle_s + o.vehicle_s,
+            other_s: self.other_s + o.other_s,
+        }
+    }
+
+    /// The stages as (name, seconds), in loop order.
+    pub fn named(&self) -> [(&'static str, f64); 5] {
+        [
+            ("physics", self.physics_s),
+            ("sensors", self.sensors_s),
+            ("setpoint", self.setpoint_s),
+            ("vehicle", self.vehicle_s),
+            ("other", self.other_s),
+        ]
+    }
+}
+
+/// Lap timer over the stages of one tick.
+struct Laps {
+    last: Instant,
+}
+
+impl Laps {
+    fn start(on: bool) -> Option<Self> {
+        on.then(|| Self {
+            last: Instant::now(),
+        })
+    }
+
+    fn lap(laps: &mut Option<Self>, slot: &mut f64) {
+        if let Some(l) = laps {
+            let now = Instant::now();
+            *slot += now.duration_since(l.last).as_secs_f64();
+            l.last = now;
+        }
+    }
 }
 
 impl InprocStats {
@@ -211,6 +278,7 @@ struct Flight<'a> {
     next_heartbeat_us: u64,
     rows: Vec<LogRow>,
     stats: InprocStats,
+    stages: StageTimes,
     stop: Option<&'a AtomicBool>,
 }
 
@@ -239,6 +307,7 @@ impl<'a> Flight<'a> {
             next_heartbeat_us: 0,
             rows: Vec::new(),
             stats: InprocStats::default(),
+            stages: StageTimes::default(),
             stop,
         }
     }
@@ -246,7 +315,12 @@ impl<'a> Flight<'a> {
     /// One tick: physics, then this tick's heartbeat and setpoint (they arrive before the
     /// autopilot steps on the frame, as over the links), then the vehicle.
     fn tick(&mut self) -> Result<(), InprocError> {
-        let frame = self.rig.advance();
+        let mut laps = Laps::start(self.cfg.profile);
+        let mut st = self.stages;
+        self.rig.step_physics();
+        Laps::lap(&mut laps, &mut st.physics_s);
+        let frame = self.rig.sim.sample_sensors();
+        Laps::lap(&mut laps, &mut st.sensors_s);
         let now = frame.time_us;
         if now >= self.next_heartbeat_us {
             self.rig.vehicle.gcs_heartbeat(now);
@@ -270,7 +344,10 @@ impl<'a> Flight<'a> {
             self.sent.push(now, sp);
             self.stats.setpoints += 1;
         }
+        Laps::lap(&mut laps, &mut st.setpoint_s);
         self.rig.control(&frame);
+        Laps::lap(&mut laps, &mut st.vehicle_s);
+        self.stages = st;
         self.stats.ticks += 1;
         if self.stats.ticks.is_multiple_of(STOP_CHECK_TICKS)
             && self.stop.is_some_and(|s| s.load(Ordering::Relaxed))
@@ -543,6 +620,12 @@ pub fn fly(
     let mut stats = flight.stats;
     stats.sim_s = flight.rig.now_us() as f64 * 1e-6;
     stats.wall_s = wall.elapsed().as_secs_f64();
+    if cfg.profile {
+        let mut st = flight.stages;
+        let known: f64 = st.named().iter().map(|s| s.1).sum();
+        st.other_s = (stats.wall_s - known).max(0.0);
+        stats.stages = Some(st);
+    }
     let summary = summarize(&flight.rows, mission);
     Ok(InprocOutcome {
         rows: flight.rows,

@@ -17,5 +17,7 @@
 pub mod flight;
 pub mod rig;
 
-pub use flight::{InprocConfig, InprocError, InprocOutcome, InprocStats, fly, fly_default};
+pub use flight::{
+    InprocConfig, InprocError, InprocOutcome, InprocStats, StageTimes, fly, fly_default,
+};
 pub use rig::{CONTROL_RATE_HZ, PHYSICS_RATE_HZ, Rig, to_inputs};

@@ -106,8 +106,13 @@ impl Rig {
     /// Advance the physics to the next exchange and sample the sensors; returns the frame the
     /// vehicle will step on (setpoints for this tick go in before [`Rig::control`]).
     pub fn advance(&mut self) -> SensorFrame {
-        self.sim.step_n(self.substeps);
+        self.step_physics();
         self.sim.sample_sensors()
+    }
+
+    /// The physics part of [`Rig::advance`] (one tick of substeps).
+    pub fn step_physics(&mut self) {
+        self.sim.step_n(self.substeps);
     }
 
     /// The vehicle's step on `frame`; its command is latched in the simulator.

@@ -72,6 +72,11 @@ pub enum CliCommand {
     Fly(FlyArgs),
     /// Rebuild the report of a run directory from its log.csv and mission.toml.
     Report(ReportArgs),
+    /// Fly a mission many times in process on every core with varied airframes (Monte Carlo)
+    /// and tabulate the tracking errors.
+    Batch(BatchArgs),
+    /// Combine the partial results of `airball batch --shard` runs into the whole campaign.
+    BatchMerge(BatchMergeArgs),
 }
 
 /// Options of both processes.
@@ -156,4 +161,97 @@ pub struct FlyArgs {
 pub struct ReportArgs {
     /// Run directory written by `airball fly` (with log.csv and mission.toml).
     pub dir: PathBuf,
+}
+
+fn parse_shard(s: &str) -> Result<crate::batch::results::Shard, String> {
+    crate::batch::results::Shard::parse(s)
+}
+
+/// One `--vary` spec, checked as it is parsed (the draws are built from all of them later).
+fn vary_spec(s: &str) -> Result<String, String> {
+    crate::batch::vary::Variations::parse(&[s])
+        .map(|_| s.to_string())
+        .map_err(|e| e.to_string())
+}
+
+fn fraction(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if (0.0..=1.0).contains(&x) => Ok(x),
+        _ => Err(format!("`{s}` is not a fraction in [0, 1]")),
+    }
+}
+
+/// Per-run flight logs kept by `airball batch`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogsArg {
+    /// None.
+    None,
+    /// Failed runs only.
+    Failed,
+    /// Every run.
+    All,
+}
+
+/// `airball batch`.
+#[derive(Debug, Clone, Args)]
+#[command(
+    after_help = "Variations (--vary, later ones override): mass=5% inertia=15% cog=3mm \
+thrust=5% motor_tau=20% servo_rate=10% servo_tau=20% are the defaults, each uniform in ±X per run; \
+NAME=A%..B% a range, NAME=+X% a fixed offset, NAME=off, `none` for nominal airframes (noise \
+seeds still differ). See docs/batch.md."
+)]
+pub struct BatchArgs {
+    /// Mission file (TOML), e.g. missions/maneuvers/hover.toml.
+    pub mission: PathBuf,
+    /// Runs in the campaign.
+    #[arg(long, short = 'n', default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    pub runs: u64,
+    /// Campaign seed: run k draws its airframe and noise seed from (seed, k) only.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads [default: every core].
+    #[arg(long, short = 'j', value_parser = clap::value_parser!(u64).range(1..))]
+    pub jobs: Option<u64>,
+    /// Campaign directory [default: runs/batch-<mission>-<UTC timestamp>].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Fly only shard k of K (runs k, k+K, …; 0 ≤ k < K) and write a partial result for
+    /// `airball batch-merge`.
+    #[arg(long, value_name = "k/K", value_parser = parse_shard)]
+    pub shard: Option<crate::batch::results::Shard>,
+    /// Airframe variation(s), e.g. `--vary mass=10% cog=+2mm` (see below).
+    #[arg(long, value_name = "SPEC", num_args = 1.., value_parser = vary_spec)]
+    pub vary: Vec<String>,
+    /// Base airframe file for the simulator [default: its shipped airball.toml].
+    #[arg(long, value_name = "FILE")]
+    pub airframe: Option<PathBuf>,
+    /// End each run after the mission instead of landing (landing is not scored).
+    #[arg(long)]
+    pub no_land: bool,
+    /// Keep per-run flight logs and reports under DIR/runs/.
+    #[arg(long, value_enum, default_value = "none")]
+    pub logs: LogsArg,
+    /// Exit with status 1 when fewer than this fraction of the runs pass.
+    #[arg(long, value_name = "R", default_value = "1", value_parser = fraction)]
+    pub min_pass_rate: f64,
+    /// Time every stage of the loop and print µs of wall time per second of sim time.
+    #[arg(long)]
+    pub profile: bool,
+    /// No progress bar or per-run lines (the summary is still printed).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `airball batch-merge`.
+#[derive(Debug, Clone, Args)]
+pub struct BatchMergeArgs {
+    /// Directories holding the shards' shard-K-of-N.json and .csv files.
+    #[arg(required = true, num_args = 1..)]
+    pub dirs: Vec<PathBuf>,
+    /// Where to write the campaign [default: the first directory].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Exit with status 1 when fewer than this fraction of the runs pass.
+    #[arg(long, value_name = "R", default_value = "1", value_parser = fraction)]
+    pub min_pass_rate: f64,
 }
