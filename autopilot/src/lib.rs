@@ -10,6 +10,8 @@
 //! - [`control`]: sliding mode control on SE(3);
 //! - [`allocation`]: wrench → rotor thrusts and shaft angles;
 //! - [`commander`]: arming, modes and failsafes;
+//! - [`health`]: failed rotors, stuck servos and IMU loss found from measurements, and the
+//!   reactions (allocation reconfiguration, hold or land);
 //! - [`guidance`]: the setpoints stage (hold, take-off, land, offboard, mission execution);
 //! - [`mission`]: the MAVLink mission protocol and onboard execution;
 //! - [`params`]: the parameter registry, protocol and persistent store;
@@ -23,6 +25,7 @@ pub mod commander;
 pub mod control;
 pub mod estimator;
 pub mod guidance;
+pub mod health;
 pub mod link;
 pub mod mission;
 pub mod model;

@@ -1,5 +1,10 @@
 //! The vehicle loop: one synchronous, allocation-free step per control tick, in stage order
-//! (links → commander → setpoints → estimator → controller → allocation → outputs).
+//! (links → commander → setpoints → estimator → health → controller → allocation → outputs).
+//!
+//! The health stage ([`crate::health`]) compares the outputs of the last tick with the actuator
+//! feedback of this one before anything is allocated, so a failed rotor or a stuck servo is
+//! out of (or fixed in) this tick's allocation. Frames the plant link refuses (no IMU) go
+//! through [`Vehicle::sensor_dropout`] instead of a tick.
 //!
 //! Everything the step reads comes in through its arguments or `self`: the clock is the
 //! plant's (`now_us` from HIL_SENSOR, sim time in SITL), so the same code runs in lockstep
@@ -7,14 +12,20 @@
 //! stage happens before [`Vehicle::step`]: the MAVLink server calls the request methods
 //! ([`Vehicle::request`], [`Vehicle::set_position_target`], ...) as messages arrive.
 
-use crate::allocation::{Allocation, Allocator, AllocatorConfig};
-use crate::commander::{Commander, CommanderConfig, Context, Event, FlightMode, Refusal, Request};
+use crate::allocation::{Allocation, Allocator, AllocatorConfig, OPPOSITE, StuckServo};
+use crate::commander::{
+    Commander, CommanderConfig, Context, Event, FailsafeAction, FlightMode, Refusal, Request,
+};
 use crate::control::{SmcConfig, SmcController, SmcStatus};
 use crate::estimator::{Estimator, EstimatorConfig};
 use crate::guidance::land_detector::{LandDetector, LandDetectorConfig};
 use crate::guidance::mission_exec::NavItem;
 use crate::guidance::offboard::{AttitudeTarget, OffboardInputs, PositionTarget, Stamped};
 use crate::guidance::{Guidance, GuidanceConfig, GuidanceStatus};
+use crate::health::{
+    ActuatorFailureDetector, ActuatorFault, AuthorityMonitor, HealthConfig, HealthStatus, ImuLoss,
+    ImuLossAction,
+};
 use crate::model::VehicleModel;
 use crate::types::{ActuatorOutputs, Estimate, PoseReference, SensorInputs, Wrench};
 
@@ -35,6 +46,8 @@ pub struct VehicleConfig {
     pub smc: SmcConfig,
     /// Allocation tuning.
     pub allocator: AllocatorConfig,
+    /// Fault detection and reactions.
+    pub health: HealthConfig,
 }
 
 /// What the last tick did, for telemetry and logs.
@@ -85,6 +98,14 @@ pub struct Vehicle {
     status: TickStatus,
     counters: VehicleCounters,
     was_armed: bool,
+    detector: ActuatorFailureDetector,
+    authority: AuthorityMonitor,
+    imu_loss: ImuLoss,
+    health: HealthStatus,
+    /// The rotor the operator marked failed (CA_FAILED_MASK), restored at each arming.
+    configured_failed_rotor: Option<usize>,
+    /// Length of the last tick [s] (refused frames come at the same period).
+    last_dt_s: f64,
 }
 
 impl Vehicle {
@@ -118,6 +139,12 @@ impl Vehicle {
             },
             counters: VehicleCounters::default(),
             was_armed: false,
+            detector: ActuatorFailureDetector::new(),
+            authority: AuthorityMonitor::new(),
+            imu_loss: ImuLoss::new(),
+            health: HealthStatus::default(),
+            configured_failed_rotor: None,
+            last_dt_s: 0.004,
         }
     }
 
@@ -183,9 +210,15 @@ impl Vehicle {
         self.guidance.mission().set_current(seq)
     }
 
-    /// Mark a rotor failed (allocation reconfigures) or clear it; false if infeasible.
+    /// Mark a rotor failed (allocation reconfigures) or clear it; false if infeasible. This is
+    /// the operator's setting (CA_FAILED_MASK); it is kept across flights, while faults the
+    /// health stage finds are cleared at the next arming.
     pub fn set_failed_rotor(&mut self, rotor: Option<usize>) -> bool {
-        self.allocator.set_failed_rotor(rotor)
+        if !self.allocator.set_failed_rotor(rotor) {
+            return false;
+        }
+        self.configured_failed_rotor = rotor;
+        true
     }
 
     /// The plant link is lost: nothing can be controlled.
@@ -220,6 +253,21 @@ impl Vehicle {
         self.counters
     }
 
+    /// Faults found this flight and the health stage's state.
+    pub fn health(&self) -> &HealthStatus {
+        &self.health
+    }
+
+    /// Rotors out of the allocation (bit i = rotor i+1): configured or found failed.
+    pub fn failed_rotor_mask(&self) -> u8 {
+        self.allocator.failed_rotor().map_or(0, |i| 1 << i)
+    }
+
+    /// The stuck servo the allocation flies around, if any.
+    pub fn stuck_servo(&self) -> Option<StuckServo> {
+        self.allocator.stuck_servo()
+    }
+
     /// Number of mission items loaded.
     pub fn mission_len(&self) -> usize {
         self.guidance.mission_ref().len()
@@ -246,10 +294,80 @@ impl Vehicle {
 
     // --- the loop ------------------------------------------------------------------------------
 
-    /// A sensor frame was refused by the plant link: count it, keep flying on the last
-    /// estimate's prediction (the estimator times out validity on its own).
+    /// A sensor frame was refused by the plant link (no usable IMU): count it and decide the
+    /// outputs to answer with ([`Vehicle::status`]`.outputs`): the last ones for a short
+    /// bridge, then a blind descent, then disarm ([`crate::health::imu_loss`]). Refused
+    /// frames come at the control period, so their time is counted in last-tick periods.
     pub fn sensor_dropout(&mut self) {
         self.counters.sensor_dropouts += 1;
+        let est = self.status.estimate;
+        let height_m = self.guidance.ground_z_ned() - est.p_ned.z;
+        let action = self.imu_loss.on_dropout(
+            &self.cfg.health.imu_loss,
+            &self.cfg.model,
+            self.last_dt_s,
+            &self.status.outputs,
+            height_m,
+            est.v_ned.z,
+        );
+        self.health.imu_lost_s = self.imu_loss.lost_s();
+        if !self.commander.armed() {
+            // Disarmed meanwhile (a ground station's command, or the disarm below).
+            self.status.outputs = ActuatorOutputs::default();
+            return;
+        }
+        match action {
+            ImuLossAction::Hold => {}
+            ImuLossAction::Descend { outputs, starting } => {
+                if starting {
+                    // Land, so that if the IMU comes back the landing goes on under control.
+                    self.commander
+                        .failsafe(FailsafeAction::Land, "IMU lost: blind descent");
+                }
+                self.status.outputs = outputs;
+            }
+            ImuLossAction::Disarm => {
+                self.commander
+                    .failsafe(FailsafeAction::Disarm, "IMU lost: disarmed");
+                self.status.outputs = ActuatorOutputs::default();
+            }
+        }
+    }
+
+    /// React to a fault the detector found: reconfigure the allocation if one fault is all
+    /// there is, tell the commander (critical text, then Hold, or Land when the allocation
+    /// cannot take this fault on top of another).
+    fn on_actuator_fault(&mut self, now_us: u64, fault: ActuatorFault) {
+        self.health.first_fault.get_or_insert((fault, now_us));
+        let failed = self.allocator.failed_rotor();
+        let stuck = self.allocator.stuck_servo().map(|s| s.rotor);
+        let handled = match fault {
+            ActuatorFault::RotorFailed(i) => {
+                self.health.failed_rotor_mask |= 1 << i;
+                let alone = failed.is_none_or(|f| f == i) && stuck.is_none_or(|s| s == i);
+                // Out of the allocation in any case: a dead rotor's columns only mislead it.
+                if failed.is_none() {
+                    self.allocator.set_failed_rotor(Some(i));
+                    // Its partner lifts (no 180° flips) while the others move into place.
+                    self.allocator
+                        .hold_direction(OPPOSITE[i], self.cfg.health.partner_hold_s);
+                }
+                alone
+            }
+            ActuatorFault::ServoStuck(i, shaft_rad) => {
+                self.health.stuck_servo_mask |= 1 << i;
+                match (failed, stuck) {
+                    (Some(f), _) if f == i => true,
+                    (None, None) => self.allocator.set_stuck_servo(Some(StuckServo {
+                        rotor: i,
+                        shaft_rad,
+                    })),
+                    _ => false,
+                }
+            }
+        };
+        self.authority.reset();
+        self.commander.actuator_failure(fault.text(), !handled);
     }
 
     /// One control tick at vehicle time `now_us` with this tick's sensor inputs.
@@ -271,8 +389,18 @@ impl Vehicle {
         if armed && !self.was_armed {
             self.guidance.set_ground(&self.status.estimate);
             self.controller.reset();
+            // A new flight: faults found in the last one are looked for again.
+            self.detector.reset(inputs.actuators.as_ref());
+            self.authority.reset();
+            self.health = HealthStatus::default();
+            self.allocator
+                .set_failed_rotor(self.configured_failed_rotor);
+            self.allocator.set_stuck_servo(None);
         }
         self.was_armed = armed;
+        self.imu_loss.on_frame();
+        self.health.imu_lost_s = 0.0;
+        self.last_dt_s = dt_s;
 
         // setpoints
         let (reference, guidance) = self.guidance.update(
@@ -295,12 +423,39 @@ impl Vehicle {
             self.guidance.ground_z_ned(),
         );
 
+        // health: last tick's outputs against this tick's actuator feedback
+        if armed
+            && let Some(fb) = &inputs.actuators
+            && let Some(fault) = self.detector.update(
+                &self.cfg.health.detector,
+                &self.cfg.model.motor,
+                &self.cfg.model.servo,
+                &self.status.outputs,
+                fb,
+                dt_s,
+            )
+        {
+            self.on_actuator_fault(now_us, fault);
+        }
+
         // controller, allocation, outputs
         let (wrench, smc, allocation, outputs) = if armed {
             let (wrench, smc) = self.controller.update(&reference, &estimate, dt_s);
             let measured = inputs.actuators.map(|a| a.shaft_rad);
             let allocation = self.allocator.allocate(&wrench, measured.as_ref(), dt_s);
             self.controller.note_allocation(&allocation.feedback());
+            if self.health.actuator_fault() && !self.health.authority_insufficient {
+                let cfg = &self.cfg.health.authority;
+                self.health.authority_level =
+                    self.authority.update(cfg, allocation.saturation, dt_s);
+                if self.authority.insufficient(cfg) {
+                    self.health.authority_insufficient = true;
+                    self.commander.failsafe(
+                        FailsafeAction::Land,
+                        "actuator failure: not enough control authority, landing",
+                    );
+                }
+            }
             (wrench, smc, Some(allocation), allocation.to_outputs(true))
         } else {
             // Disarmed: the reference follows the vehicle so arming starts from where it is.

@@ -32,6 +32,14 @@ pub struct Allocator {
     gram: [Matrix6<f64>; ROTORS],
     pub(super) table: PinvTable,
     pub(super) failed: Option<usize>,
+    /// A stuck servo flown with its rotor's direction fixed (see `stuck.rs`).
+    pub(super) stuck: Option<super::StuckServo>,
+    /// A rotor whose direction is held for a while (the failed rotor's partner, `stuck.rs`):
+    /// rotor index and the time left [s].
+    pub(super) direction_hold: Option<(usize, f64)>,
+    /// The fixed-direction rotor during one `allocate_free` call: out of the free allocation
+    /// like a failed rotor, its thrust added afterwards.
+    pub(super) held: Option<usize>,
     pub(super) shafts: [ShaftState; ROTORS],
 }
 
@@ -42,8 +50,8 @@ fn finite_wrench(w: &Wrench) -> bool {
         .all(|v| v.is_finite())
 }
 
-/// The rotor on the opposite arm (same arm axis, same thrust plane): 1↔3, 2↔4, 5↔6.
-pub(super) const OPPOSITE: [usize; ROTORS] = [2, 3, 0, 1, 5, 4];
+/// The rotor on the opposite arm (same arm axis, same thrust plane): 1↔3, 2↔4, 5↔6 (0-based).
+pub const OPPOSITE: [usize; ROTORS] = [2, 3, 0, 1, 5, 4];
 
 /// The wrench as the 6-vector [F; M].
 pub(super) fn wrench6(w: &Wrench) -> Vector6<f64> {
@@ -136,6 +144,9 @@ impl Allocator {
             gram,
             table: PinvTable::new(&a),
             failed: None,
+            stuck: None,
+            direction_hold: None,
+            held: None,
             shafts: [ShaftState {
                 weight: 1.0,
                 ..ShaftState::default()
@@ -163,8 +174,15 @@ impl Allocator {
         &self.a
     }
 
+    /// Rotors out of the free allocation: the failed one and, during a fixed-direction
+    /// allocation, the held one.
     pub(super) fn failed_mask(&self) -> u8 {
-        self.failed.map_or(0, |i| 1u8 << i)
+        self.failed.map_or(0, |i| 1u8 << i) | self.held.map_or(0, |i| 1u8 << i)
+    }
+
+    /// Whether rotor `i` is out of the free allocation (failed, or held in direction).
+    pub(super) fn is_out(&self, i: usize) -> bool {
+        self.failed == Some(i) || self.held == Some(i)
     }
 
     /// The pseudo-inverse for the current failure configuration (6×12, or 6×10 with a failed
@@ -180,10 +198,14 @@ impl Allocator {
 
     /// Mark rotor `rotor` (0-based) failed, or none; its columns leave the allocation (the
     /// 6×10 pseudo-inverse was precomputed). Unwinds in progress are abandoned. Returns false
-    /// (and changes nothing) for an index ≥ 6.
+    /// (and changes nothing) for an index ≥ 6. A stuck servo on the same rotor is forgotten (the
+    /// rotor is out altogether).
     pub fn set_failed_rotor(&mut self, rotor: Option<usize>) -> bool {
         if rotor.is_some_and(|i| i >= ROTORS) {
             return false;
+        }
+        if rotor.is_some() && self.stuck.map(|s| s.rotor) == rotor {
+            self.stuck = None;
         }
         self.failed = rotor;
         for s in &mut self.shafts {
@@ -233,7 +255,7 @@ impl Allocator {
         let unweighted = c
             .iter()
             .enumerate()
-            .all(|(i, &ci)| ci == 1.0 || (self.failed == Some(i) && ci == 0.0));
+            .all(|(i, &ci)| ci == 1.0 || (self.is_out(i) && ci == 0.0));
         if unweighted {
             return self.pseudo_inverse().map(|p| Solver::Pinv(*p));
         }
@@ -253,10 +275,9 @@ impl Allocator {
         Some(Solver::Weighted { chol, c: *c })
     }
 
-    /// Allocate `wrench` (FRD about the nominal CoG). `measured_shaft_rad` are the measured
-    /// shaft angles when the I/O provides them (else the internal servo model predicts them);
-    /// `dt_s` is the time since the previous call (drives the servo model and the fades).
-    pub fn allocate(
+    /// Allocate `wrench` with every non-failed rotor free to tilt (the whole pipeline of this
+    /// file); [`Allocator::allocate`] calls it, around it when a servo is stuck.
+    pub(super) fn allocate_free(
         &mut self,
         wrench: &Wrench,
         measured_shaft_rad: Option<&[f64; ROTORS]>,
@@ -335,7 +356,7 @@ impl Allocator {
             let (nc, ns) = (zn_f[2 * i] + zn_m[2 * i], zn_f[2 * i + 1] + zn_m[2 * i + 1]);
             let demand = norm2(nc, ns);
             c[i] = match s.phase {
-                _ if self.failed == Some(i) => 0.0,
+                _ if self.is_out(i) => 0.0,
                 Phase::Active if demand < cfg.hold_thrust_n => 1.0,
                 // cos of the angle between the shaft and the unweighted direction.
                 Phase::Active => align((nc * dirs[i].0 + ns * dirs[i].1) / demand),
@@ -361,8 +382,10 @@ impl Allocator {
             None => {
                 // Ill-conditioned weighting: drop the weights.
                 c = [1.0; ROTORS];
-                if let Some(f) = self.failed {
-                    c[f] = 0.0;
+                for (i, ci) in c.iter_mut().enumerate() {
+                    if self.is_out(i) {
+                        *ci = 0.0;
+                    }
                 }
                 match self.pseudo_inverse() {
                     Some(p) => Solver::Pinv(*p),
@@ -446,7 +469,7 @@ impl Allocator {
             // The target direction is z's; its size decides hold versus track.
             let useful = norm2(zc, zs);
             out.demand_n[i] = norm2(uc, us);
-            if self.failed == Some(i) || s.phase == Phase::FadeOut {
+            if self.failed == Some(i) || self.held == Some(i) || s.phase == Phase::FadeOut {
                 // Failed: leave the shaft. Fading out: stay on the branch until out.
             } else if s.phase == Phase::Unwinding {
                 // Its direction in the allocation that includes it.
@@ -559,7 +582,7 @@ impl Allocator {
         for pass in 0..=passes {
             for i in 0..ROTORS {
                 let (cs, sn) = dirs[i];
-                let f = if self.failed == Some(i) {
+                let f = if self.is_out(i) {
                     0.0
                 } else {
                     (want[2 * i] * cs + want[2 * i + 1] * sn).clamp(0.0, f_max)

@@ -29,7 +29,11 @@
 //! - **thrust along the actual shaft**, f_cmd = max(0, u_iᵀ n_i(δ_meas)), followed by residual
 //!   passes that hand the part a misaligned shaft cannot give to the others; the achieved
 //!   wrench and the saturation flags go back to the controller (anti-windup);
-//! - **one failed rotor**: its columns are dropped (6×10 pseudo-inverse, precomputed).
+//! - **one failed rotor**: its columns are dropped (6×10 pseudo-inverse, precomputed);
+//! - **one stuck servo** ([`StuckServo`]): its rotor keeps one column along the measured
+//!   shaft direction with the minimum-effort thrust, the rest is allocated as with that rotor
+//!   failed (`stuck.rs`); the same holds a failed rotor's partner in direction for a moment,
+//!   so that it lifts instead of flipping while the others swing into their new positions.
 //!
 //! Limits (measured in `tests/allocation_flips.rs` and `tests/smc_closed_loop.rs`, 300°/s
 //! servos): continuous flips at 45°/s about any axis keep the wrench within 1–2 % RMS and fly
@@ -46,10 +50,12 @@ mod allocator;
 pub mod config;
 pub mod effectiveness;
 pub mod shaft;
+mod stuck;
 mod unwind;
 
-pub use allocator::Allocator;
+pub use allocator::{Allocator, OPPOSITE};
 pub use config::{ALLOCATOR_PARAMS, AllocatorConfig};
+pub use stuck::StuckServo;
 
 use crate::types::{ActuatorOutputs, ROTORS, Wrench};
 
@@ -65,7 +71,8 @@ pub mod saturation {
     pub const FORCE_REDUCED: u16 = 8;
     /// The torque demand itself was infeasible and scaled down.
     pub const TORQUE_REDUCED: u16 = 16;
-    /// The allocation runs reconfigured with a failed rotor removed.
+    /// The allocation runs reconfigured for an actuator fault: a failed rotor removed, or a
+    /// stuck servo's rotor flown along its fixed direction.
     pub const ROTOR_FAILED: u16 = 32;
 }
 

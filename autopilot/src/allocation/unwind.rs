@@ -28,7 +28,7 @@ impl Allocator {
         let mut urgency_of = [0.0f64; ROTORS];
         for (i, s) in self.shafts.iter().enumerate() {
             let u = ((ref_rad[i].abs() - start) / (soft - start).max(1e-3)).clamp(0.0, 1.0);
-            if self.failed != Some(i)
+            if !self.is_out(i)
                 && s.phase == Phase::Active
                 && ref_rad[i].abs() > start
                 && s.target_rad.abs() > start
@@ -80,7 +80,7 @@ impl Allocator {
             left &= !(1 << best);
             let partner = OPPOSITE[best];
             let partner_busy = want & (1 << partner) != 0
-                || self.failed == Some(partner)
+                || self.is_out(partner)
                 || self.shafts[partner].phase != Phase::Active;
             if !partner_busy || urgency_of[best] > 0.6 {
                 candidates[n] = 1 << best;

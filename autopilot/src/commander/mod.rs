@@ -11,7 +11,10 @@
 //!   `main << 16 | sub << 24` ([`FlightMode::px4_custom_mode`]);
 //! - *failsafe*: a forced mode change on offboard setpoint loss (`COM_OF_LOSS_T`, then
 //!   `COM_OBL_ACT`), GCS link loss (`COM_DL_LOSS_T`, then `NAV_DLL_ACT`), an invalid estimate
-//!   (land if attitude survives, otherwise disarm), or plant link loss (disarm).
+//!   (land if attitude survives, otherwise disarm), or plant link loss (disarm);
+//! - *actuator failure* (found by [`crate::health`]): a critical event, then Hold (the
+//!   reconfigured allocation keeps the attitude and the position), or Land when the
+//!   remaining authority is not enough; PX4's `COM_ACT_FAIL_ACT` offers the same choices.
 
 mod modes;
 
@@ -129,6 +132,8 @@ pub enum Event {
     ModeChanged(FlightMode),
     /// A failsafe fired, with the reason.
     Failsafe(&'static str),
+    /// A critical fault was found (STATUSTEXT severity CRITICAL), with the operator message.
+    Critical(&'static str),
 }
 
 /// The commander state machine.
@@ -386,6 +391,40 @@ impl Commander {
             }
         } else {
             self.landed_since_us = None;
+        }
+    }
+
+    /// An actuator fault was found and the allocation reconfigured around it: report it, and
+    /// hold the position unless already landing (or with `land`, when the reconfiguration is
+    /// known not to suffice, land at once).
+    pub fn actuator_failure(&mut self, text: &'static str, land: bool) {
+        self.record(Event::Critical(text));
+        if !self.armed {
+            return;
+        }
+        if land {
+            self.failsafe(FailsafeAction::Land, "actuator failure: landing");
+        } else if !matches!(self.mode, FlightMode::Land | FlightMode::Termination) {
+            self.failsafe(FailsafeAction::Hold, "actuator failure: holding position");
+        }
+    }
+
+    /// A failsafe decided outside the commander (health stage): record it and act, unless the
+    /// action would change nothing (already in that mode, or disarmed).
+    pub fn failsafe(&mut self, action: FailsafeAction, why: &'static str) {
+        if !self.armed {
+            return;
+        }
+        let already = match action {
+            FailsafeAction::Hold => self.mode == FlightMode::Hold,
+            FailsafeAction::Land => self.mode == FlightMode::Land,
+            FailsafeAction::Rtl => self.mode == FlightMode::Rtl,
+            FailsafeAction::None => true,
+            FailsafeAction::Terminate | FailsafeAction::Disarm => false,
+        };
+        if !already {
+            self.record(Event::Failsafe(why));
+            self.apply_action(action);
         }
     }
 

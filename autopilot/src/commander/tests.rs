@@ -155,3 +155,42 @@ fn termination_cuts_motors_and_latches() {
     assert!(c.terminated());
     assert_ne!(c.generation(), g);
 }
+
+#[test]
+fn actuator_failure_is_critical_then_holds_or_lands() {
+    let mut c = Commander::new(CommanderConfig::default());
+    let mut ctx = ok_ctx();
+    ctx.last_offboard_us = Some(0);
+    c.request(0, Request::SetMode(FlightMode::Offboard), &ctx)
+        .unwrap();
+    c.request(0, Request::Arm { force: false }, &ctx).unwrap();
+    c.take_events().for_each(drop);
+    c.actuator_failure("Rotor 2 failure detected", false);
+    assert_eq!(c.mode(), FlightMode::Hold);
+    let ev: Vec<_> = c.take_events().collect();
+    assert_eq!(ev[0], Event::Critical("Rotor 2 failure detected"));
+    assert!(ev.contains(&Event::Failsafe("actuator failure: holding position")));
+    // Not enough authority: land; a second report while landing keeps landing.
+    c.failsafe(FailsafeAction::Land, "insufficient authority");
+    assert_eq!(c.mode(), FlightMode::Land);
+    c.actuator_failure("Servo 3 stuck", false);
+    assert_eq!(c.mode(), FlightMode::Land);
+    c.failsafe(FailsafeAction::Land, "again");
+    let ev: Vec<_> = c.take_events().collect();
+    assert_eq!(
+        ev.iter()
+            .filter(|e| matches!(e, Event::Failsafe(_)))
+            .count(),
+        1
+    );
+    c.actuator_failure("Servo 3 stuck", true);
+    assert_eq!(c.mode(), FlightMode::Land);
+    // Disarmed: reported, nothing flown.
+    c.request(0, Request::Disarm { force: true }, &ctx).unwrap();
+    c.actuator_failure("Rotor 1 failure detected", true);
+    assert!(!c.armed());
+    assert!(
+        c.take_events()
+            .any(|e| e == Event::Critical("Rotor 1 failure detected"))
+    );
+}

@@ -111,6 +111,7 @@ impl Runtime {
                 Event::Disarmed(why) => self.say(Severity::Info, format!("Disarmed: {why}")),
                 Event::ModeChanged(m) => self.say(Severity::Info, format!("Mode: {m:?}")),
                 Event::Failsafe(why) => self.say(Severity::Warning, format!("Failsafe: {why}")),
+                Event::Critical(text) => self.say(Severity::Critical, text),
             }
         }
         out
@@ -389,8 +390,10 @@ pub fn run(
                 stats.sim_time_us = now_us;
             }
             Err(PlantError::InvalidFrame { time_us }) => {
-                // Refused sensors: count the dropout and answer with the last outputs so the
-                // lockstep goes on; the estimator times out on its own if it persists.
+                // Refused sensors (no IMU): the links stay served (heartbeat, commands), the
+                // vehicle decides the outputs (health::imu_loss: bridge, blind descent,
+                // disarm), and the lockstep goes on.
+                links.poll(time_us, runtime);
                 runtime.vehicle.sensor_dropout();
                 let out = runtime.vehicle.status().outputs;
                 let _ = plant.send_actuators(time_us, &out);

@@ -52,6 +52,17 @@ pub fn vehicle_config(store: &ParamStore) -> (VehicleConfig, Vec<&'static str>) 
     g.acceptance_radius_m = store.f64_or("NAV_ACC_RAD", g.acceptance_radius_m);
     g.smoother.max_speed_mps = store.f64_or("MPC_XY_CRUISE", g.smoother.max_speed_mps);
     g.smoother.max_accel_mps2 = store.f64_or("MPC_ACC_HOR_MAX", g.smoother.max_accel_mps2);
+    // Actuator failure detection (PX4 FD_ACT_* names; health::actuator_fd). The registry
+    // bounds the values; the timeout is stored in ms, the tolerance in degrees.
+    let d = &mut cfg.health.detector;
+    d.enabled = store.get_i32("FD_ACT_EN").map_or(d.enabled, |v| v != 0);
+    d.timeout_s = store
+        .get_i32("FD_ACT_MOT_TOUT")
+        .map_or(d.timeout_s, |ms| f64::from(ms) * 1e-3);
+    d.motor_threshold = store.f64_or("FD_ACT_MOT_THR", d.motor_threshold);
+    d.servo_tol_rad = store
+        .f64_or("FD_ACT_SRV_TOL", d.servo_tol_rad.to_degrees())
+        .to_radians();
     (cfg, refused)
 }
 
@@ -109,5 +120,42 @@ mod tests {
         );
         let (_, refused) = vehicle_config(&store);
         assert!(refused.is_empty(), "{refused:?}");
+    }
+
+    /// The FD_ACT_* registry defaults are the detector's defaults, and set values arrive in
+    /// SI units.
+    #[test]
+    fn failure_detection_parameters_map_to_the_detector() {
+        use crate::params::ParamValue;
+        let mut store = ParamStore::new();
+        let (cfg, _) = vehicle_config(&store);
+        let (got, want) = (
+            cfg.health.detector,
+            VehicleConfig::default().health.detector,
+        );
+        assert_eq!(got.enabled, want.enabled);
+        // Registry values are float32.
+        for (g, w) in [
+            (got.timeout_s, want.timeout_s),
+            (got.motor_threshold, want.motor_threshold),
+            (got.servo_tol_rad, want.servo_tol_rad),
+        ] {
+            assert!((g - w).abs() < 1e-6 * w, "{got:?} vs {want:?}");
+        }
+        for (name, v) in [
+            ("FD_ACT_EN", ParamValue::Int32(0)),
+            ("FD_ACT_MOT_TOUT", ParamValue::Int32(250)),
+            ("FD_ACT_MOT_THR", ParamValue::Float(0.5)),
+            ("FD_ACT_SRV_TOL", ParamValue::Float(10.0)),
+        ] {
+            store.set(name, v).expect(name);
+        }
+        let (cfg, refused) = vehicle_config(&store);
+        let d = cfg.health.detector;
+        assert!(refused.is_empty());
+        assert!(!d.enabled);
+        assert!((d.timeout_s - 0.25).abs() < 1e-9);
+        assert!((d.motor_threshold - 0.5).abs() < 1e-6);
+        assert!((d.servo_tol_rad - 10f64.to_radians()).abs() < 1e-6);
     }
 }

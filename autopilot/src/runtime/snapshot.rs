@@ -72,6 +72,9 @@ pub fn build(rt: &Runtime) -> VehicleSnapshot {
             act.thrust_meas_n[i] = model.motor.rpm_to_thrust_n(fb.rpm[i]);
         }
     }
+    // A rotor out of the allocation (configured or found failed) is reported here; a stuck
+    // servo shows in the motor-outputs health bit below (and in STATUSTEXT).
+    act.failed_mask = v.failed_rotor_mask();
     snap.actuators = act;
     let mut c = ControllerStatus::zero();
     c.s_pos_ned = st.smc.s_pos_ned;
@@ -104,7 +107,10 @@ pub fn build(rt: &Runtime) -> VehicleSnapshot {
         gps: bits(inputs.is_some()),
         mocap: bits(st.estimate.position_valid),
         ahrs: bits(st.estimate.attitude_valid),
-        motors: bits(true),
+        motors: SensorBits {
+            healthy: v.failed_rotor_mask() == 0 && !v.health().actuator_fault(),
+            ..SensorBits::OK
+        },
         battery: bits(true),
     };
     snap.battery = battery(rt.battery_consumed_mah, st.outputs.thrust_n.iter().sum());
