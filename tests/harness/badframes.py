@@ -41,6 +41,40 @@ def dangerous_frames(target_system: int):
                                                 for m in msgs]
 
 
+def protocol_frames(target_system: int, hover_ned, yaw: float):
+    """Valid v2 and v1 frames of the protocol messages that change state when obeyed: a
+    parameter write (MIS_TAKEOFF_ALT 40 m; COM_OBL_RC_ACT 6 = terminate on offboard loss), a
+    mission clear and an empty upload, setpoints 2 m away and a 90° roll, a mode change to
+    LAND. Corrupted copies of these must change nothing (ids above 255 have no v1 form)."""
+    import math
+    import struct as st
+    mod, enc = encoder()
+    n, e, d = hover_ned
+    terminate = st.unpack("<f", st.pack("<i", 6))[0]     # bytewise INT32, as QGC sends it
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    c45 = math.cos(math.pi / 4)
+    roll90 = [cy * c45, cy * c45, sy * c45, sy * c45]
+    msgs = [
+        enc.param_set_encode(target_system, 1, b"MIS_TAKEOFF_ALT", 40.0,
+                             mod.MAV_PARAM_TYPE_REAL32),
+        enc.param_set_encode(target_system, 1, b"COM_OBL_RC_ACT", terminate,
+                             mod.MAV_PARAM_TYPE_INT32),
+        enc.mission_clear_all_encode(target_system, 1, 0),
+        enc.mission_count_encode(target_system, 1, 0, 0),
+        enc.set_position_target_local_ned_encode(0, target_system, 1, 1, 3576, n, e, d - 2.0,
+                                                 0, 0, 0, 0, 0, 0, 0, 0),
+        enc.set_attitude_target_encode(0, target_system, 1, 7 | 64, roll90, 0, 0, 0, 0,
+                                       [0, 0, 0]),
+        enc.airball_pose_setpoint_encode(0, target_system, 1, 0, n + 2.0, e, d, 0, 0, 0,
+                                         0, 0, 0, [cy, 0, 0, sy], 0, 0, 0),
+        enc.command_long_encode(target_system, 1, mod.MAV_CMD_DO_SET_MODE, 0, 1, 4, 6,
+                                0, 0, 0, 0),
+    ]
+    v2 = [bytes(m.pack(enc)) for m in msgs]
+    v1 = [bytes(m.pack(enc, force_mavlink1=True)) for m in msgs if m.id < 256]
+    return v2, v1
+
+
 def crc_extra(msg_id: int) -> int:
     mod = dialect.load()
     return mod.mavlink_map[msg_id].crc_extra

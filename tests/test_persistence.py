@@ -1,0 +1,363 @@
+"""Nothing lost: parameters under kill -9, and the logs of a killed `airball fly`.
+
+DESIGN §8: "bad input never ... loses a parameter or a log". Two ways to lose one:
+
+1. The autopilot dies while it saves parameters. persist.rs writes a temporary file, fsyncs it
+   and renames it over the old one, so a kill at any instant must leave either the old or the
+   new file, never a torn one, and every PARAM_SET the autopilot already acknowledged (its
+   PARAM_VALUE echo goes out after the save returned) must be on disk.
+2. `airball fly` dies mid-flight. Its CSV log and tlog are written through buffers; whatever
+   sat in a buffer at the kill is gone, so the runner must flush at a bounded interval and
+   the files must read back up to about that interval before the kill.
+"""
+import csv
+import os
+import random
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from pymavlink import mavutil
+
+from harness import dialect, gcs, paramfile, processes, proctree
+from harness.vehicle import Vehicle
+
+M = mavutil.mavlink
+INT32, REAL32 = M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL32
+
+# Parameters the hammer writes: none of them changes how the vehicle connects or behaves on the
+# ground (ids, battery figures, mission speeds). (name, int?, low, high) with the registry's
+# ranges; integers stay below 2^23 so their bytewise float is a denormal, never an integral
+# float that a tolerant decoder would read as a C-cast (mavlink_compat.md §6.2).
+HAMMERED = [
+    ("CAL_MAG1_ID", True, 0, 2**23 - 1),
+    ("CAL_MAG2_ID", True, 0, 2**23 - 1),
+    ("CAL_MAG3_ID", True, 0, 2**23 - 1),
+    ("CAL_MAG1_ROT", True, -1, 40),
+    ("CAL_MAG2_ROT", True, -1, 40),
+    ("TRIG_MODE", True, 0, 4),
+    ("UAVCAN_ENABLE", True, 0, 3),
+    ("BAT_N_CELLS", True, 1, 16),
+    ("SENS_DPRES_OFF", False, -1000.0, 1000.0),
+    ("BAT_V_CHARGED", False, 3.0, 4.5),
+    ("BAT_V_EMPTY", False, 2.5, 4.0),
+    ("BAT_V_LOAD_DROP", False, 0.0, 0.5),
+    ("BAT_CAPACITY", False, -1.0, 100000.0),
+    ("SIM_BAT_DRAIN", False, 1.0, 86400.0),
+    ("SIM_BAT_MIN_PCT", False, 0.0, 100.0),
+    ("MIS_TAKEOFF_ALT", False, 0.0, 80.0),
+    ("RTL_RETURN_ALT", False, 0.0, 150.0),
+    ("RTL_DESCEND_ALT", False, 0.0, 100.0),
+    ("MPC_XY_CRUISE", False, 0.0, 20.0),
+    ("NAV_ACC_RAD", False, 0.01, 10.0),
+]
+KILLS = 24
+SEED = 6_2024
+WINDOW = 12          # PARAM_SETs in flight at once (no UDP loss on loopback at this depth)
+
+
+class Pending:
+    """One PARAM_SET sent in this round."""
+
+    __slots__ = ("name", "value", "acked")
+
+    def __init__(self, name, value):
+        self.name, self.value, self.acked = name, value, False
+
+
+def _random_set(rng):
+    name, is_int, lo, hi = rng.choice(HAMMERED)
+    if is_int:
+        value = rng.randint(lo, hi)
+        # Both client encodings: bytewise INT32 (QGC, MAVSDK, MAVProxy) and REAL32 with the
+        # C-cast value (pymavlink's param_set_send default); negatives only as REAL32 (their
+        # bytewise pattern is a NaN).
+        wire = REAL32 if value < 0 or rng.random() < 0.3 else INT32
+    else:
+        value = paramfile.f32(rng.uniform(lo, hi))
+        wire = REAL32
+    return name, value, wire
+
+
+def _send_set(v, name, value, wire):
+    encoded = gcs.encode_param(value, wire) if wire == INT32 else float(value)
+    v.mav.param_set_send(v.conn.target_system, 1, name.encode(), encoded, wire)
+
+
+def _allowed(name, before, sent):
+    """Values `name` may hold on disk after the kill: the newest acknowledged one (or the value
+    before the round if none was), or any value sent after it (in flight or lost)."""
+    mine = [p for p in sent if p.name == name]
+    last_ack = max((i for i, p in enumerate(mine) if p.acked), default=None)
+    if last_ack is None:
+        return [before] + [p.value for p in mine]
+    return [p.value for p in mine[last_ack:]]
+
+
+def _hammer(v, rng, duration_s):
+    """PARAM_SETs for `duration_s` of wall time, WINDOW in flight; returns every set sent, in
+    order, with its acknowledgement (a PARAM_VALUE echo with the same name and value)."""
+    sent = []
+    outstanding = []          # [(Pending, wall time sent)], in send order
+    end = time.monotonic() + duration_s
+    while time.monotonic() < end:
+        now = time.monotonic()
+        # A set unanswered for 0.5 s is taken as lost (it stays unacknowledged).
+        outstanding = [(p, t) for p, t in outstanding if now - t < 0.5]
+        while len(outstanding) < WINDOW:
+            name, value, wire = _random_set(rng)
+            p = Pending(name, value)
+            sent.append(p)
+            outstanding.append((p, now))
+            _send_set(v, name, value, wire)
+        m = v.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.002)
+        while m is not None:
+            name = gcs.param_id(m)
+            got = gcs.decode_param(m.param_value, m.param_type)
+            # Echoes come in processing order: the answer is to the first outstanding set of
+            # that name with that value; earlier sets of the name were processed before it.
+            hit = next((i for i, (p, _) in enumerate(outstanding)
+                        if p.name == name and paramfile.same_value(p.value, got)), None)
+            if hit is not None:
+                outstanding[hit][0].acked = True
+                outstanding = [(p, t) for i, (p, t) in enumerate(outstanding)
+                               if i > hit or (i < hit and p.name != name)]
+            m = v.conn.recv_match(type="PARAM_VALUE", blocking=False)
+    return sent
+
+
+def test_kill9_during_parameter_saves_never_loses_or_tears_the_file(stack_factory):
+    """≥ 20 SIGKILLs at seeded random moments while PARAM_SETs stream in: after each, the
+    file parses, every hammered value is the old or a sent one, every acknowledged set is on
+    disk, nothing else changed, and the restarted autopilot loads exactly the file (no
+    'corrupt file' fallback)."""
+    stack = stack_factory(speed_factor="5").start()
+    v = Vehicle(stack.ports.api_remote)
+    v.wait_heartbeat(timeout=30)
+    table = gcs.download_params(v)
+    assert table.complete(), f"parameter download incomplete: missing {table.missing()[:10]}"
+    defaults = {name: value for name, (value, _t, _i) in table.by_name().items()}
+    for name, *_ in HAMMERED:
+        assert name in defaults, f"{name} not in the autopilot's table"
+
+    rng = random.Random(SEED)
+    path = stack.params_file
+    tmp = path.parent / f".{path.name}.tmp"
+    acked_total = sent_total = inside_save = 0
+    before = paramfile.effective(paramfile.read(path), defaults)
+    for k in range(KILLS):
+        # Seeded kill moment: from a few sets in to a few hundred.
+        sent = _hammer(v, rng, rng.uniform(0.02, 0.4))
+        stack.autopilot.kill9()
+        sent_total += len(sent)
+        acked_total += sum(p.acked for p in sent)
+        inside_save += tmp.exists()
+
+        try:
+            on_disk = paramfile.read(path)
+        except paramfile.ParamFileError as e:
+            raise AssertionError(f"kill {k}: torn parameter file: {e}")
+        now = paramfile.effective(on_disk, defaults)
+        assert set(on_disk) <= set(defaults), \
+            f"kill {k}: unknown names {set(on_disk) - set(defaults)}"
+        for name in defaults:
+            allowed = _allowed(name, before[name], sent)
+            assert any(paramfile.same_value(now[name], a) for a in allowed), (
+                f"kill {k}: {name} = {now[name]} on disk; allowed {allowed[:5]}"
+                f"{'…' if len(allowed) > 5 else ''} (before {before[name]})")
+
+        # The restarted autopilot loads exactly this file.
+        v.pump()
+        stack.start_autopilot()
+        v.wait_heartbeat(timeout=20)
+        log = stack.autopilot.log_text()
+        assert "unusable" not in log and "corrupt" not in log, f"kill {k}: {log}"
+        live = gcs.download_params(v)
+        assert live.complete(), f"kill {k}: download after restart incomplete"
+        live_values = {n: val for n, (val, _t, _i) in live.by_name().items()}
+        for name in defaults:
+            assert paramfile.same_value(live_values[name], now[name]), \
+                f"kill {k}: {name} = {live_values[name]} loaded, {now[name]} on disk"
+        before = now
+    stack.stop()
+    print(f"\n{KILLS} kills, {sent_total} PARAM_SETs sent, {acked_total} acknowledged, "
+          f"{inside_save} kills landed inside a save (temporary file present)")
+    # The kills must actually have hit the saves: otherwise this test proves nothing.
+    assert acked_total >= 10 * KILLS
+    assert inside_save >= 1, "no kill landed inside a save: the window was never exercised"
+
+
+# -- logs of a killed `airball fly` -----------------------------------------------------------
+
+#: A slow straight creep along north: its reference x grows monotonically, so a CSV row's
+#: reference pins down which pose setpoint (and so which sim and wall time) it belongs to.
+CREEP_MISSION = """\
+name = "creep_x"
+description = "Hold 0.5 s, creep 2.4 m north over 120 s (a log-flush test, not a maneuver)"
+reproduces = "nothing: a test of the logs of a killed run"
+thesis_figures = []
+[tolerance]
+position_max_m = 0.05
+attitude_max_deg = 1.0
+settle_s = 0.5
+[[segment]]
+name = "hold"
+duration_s = 0.5
+profile = "hold"
+[[segment]]
+name = "creep"
+duration_s = 120.0
+profile = "linear"
+ramp_s = 0.2
+position_ned_m = [2.4, 0.0, 0.0]
+"""
+#: The runner's flush interval (missions/src/runner/tlog.rs FLUSH_INTERVAL).
+FLUSH_S = 0.2
+#: Loss bound after a kill [s of wall time]: the flush interval, the runner's 2 ms receive
+#: wait, and scheduling delay of three busy processes on two cores (measured worst lag
+#: over the runs below; see the module docs).
+LOG_LAG_BOUND_S = FLUSH_S + 0.15
+
+
+def _csv_rows(path: Path):
+    """Complete CSV rows as dicts of floats, plus the partial last line (or '')."""
+    text = path.read_text()
+    lines = text.split("\n")
+    partial = lines.pop()           # '' when the file ends with a newline
+    if not lines:
+        return [], partial
+    header = next(csv.reader([lines[0]]))
+    rows = []
+    for line in lines[1:]:
+        vals = next(csv.reader([line]))
+        assert len(vals) == len(header), f"short row: {line!r}"
+        rows.append({h: float(x) for h, x in zip(header, vals)})
+    return rows, partial
+
+
+def _tlog_messages(path: Path, vehicle_sys):
+    """(wall stamp, message) of every message pymavlink reads from the tlog."""
+    dialect.load()
+    conn = mavutil.mavlink_connection(str(path), dialect="airball")
+    out = []
+    while True:
+        m = conn.recv_match()
+        if m is None:
+            break
+        if m.get_type() == "BAD_DATA":
+            continue
+        out.append((m._timestamp, m))
+    conn.close()
+    return out
+
+
+def _wall_of_sim(msgs, sim_s, vehicle_sys):
+    """Wall time the runner received the first vehicle telemetry stamped at or after `sim_s`."""
+    for wall, m in msgs:
+        t = getattr(m, "time_boot_ms", None)
+        if m.get_srcSystem() == vehicle_sys and t is not None and t * 1e-3 >= sim_s \
+                and m.get_type() != "AIRBALL_POSE_SETPOINT":
+            return wall
+    return None
+
+
+def test_kill9_airball_fly_logs_read_back_to_the_kill(test_dir, ports):
+    """SIGKILL a running `airball fly` mid-mission: its children survive as orphans (stopped
+    here by PID), and log.csv and api.tlog read back up to within LOG_LAG_BOUND_S of the kill."""
+    rng = random.Random(SEED + 1)
+    mission = test_dir / "creep_x.toml"
+    mission.write_text(CREEP_MISSION)
+    run_dir = test_dir / "run"
+    exe = processes.bin_dir() / "airball"
+    assert exe.exists(), f"{exe} not built"
+    log = open(test_dir / "airball-fly.log", "wb")
+    runner = subprocess.Popen(
+        [str(exe), "fly", str(mission), "--instance", str(ports.instance), "--out", str(run_dir),
+         "--gcs-remote", f"127.0.0.1:{ports.gcs_remote}", "--seed", "3", "-q",
+         # Near real time, as in a lab: at `max` the buffers fill and flush every few ms by
+         # size alone, which would hide a missing interval flush.
+         "--speed-factor", "2"],
+        stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+        env={**os.environ, "AIRBALL_BIN_DIR": str(processes.bin_dir())})
+    kids = set()        # every child ever seen, so that any failure path can stop them
+    try:
+        csv_path, tlog_path = run_dir / "log.csv", run_dir / "api.tlog"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            kids.update(proctree.children(runner.pid))
+            assert runner.poll() is None, (test_dir / "airball-fly.log").read_text()
+            if csv_path.exists():
+                rows, _ = _csv_rows(csv_path)
+                if rows and rows[-1]["t_s"] >= 1.0:
+                    break
+            time.sleep(0.02)
+        else:
+            raise AssertionError("the creep was not logged within 120 s")
+        # The kill moment: seeded, 0.2-1.2 s of wall time later (into the creep).
+        time.sleep(rng.uniform(0.2, 1.2))
+        last_kids = proctree.children(runner.pid)
+        kids.update(last_kids)
+        t_kill = time.time()
+        runner.send_signal(signal.SIGKILL)
+        runner.wait(5)
+    finally:
+        if runner.poll() is None:
+            runner.kill()
+            runner.wait(5)
+        log.close()
+        # Nothing ties the children to the runner: they are orphans now. Stop them by PID.
+        orphans = [k for k in kids if proctree.alive(k)]
+        for k in kids:
+            assert proctree.kill(k), f"{k} did not stop"
+    names = sorted(k.comm for k in last_kids)
+    assert names == ["airball-autopil", "airball-sitl"], f"children {names}"
+    print(f"\nchildren alive after the runner's SIGKILL: {sorted(k.comm for k in orphans)}")
+
+    # log.csv: every complete line parses; at most the last line is cut; 50 Hz of mission time.
+    rows, partial = _csv_rows(csv_path)
+    assert len(rows) >= 2
+    ts = [r["t_s"] for r in rows]
+    assert all(b > a for a, b in zip(ts, ts[1:])), "t_s not increasing"
+    assert abs(ts[0]) < 0.05 and max(b - a for a, b in zip(ts, ts[1:])) < 0.05
+
+    # api.tlog: pymavlink reads it to the end; its last record is close to the kill.
+    vehicle_sys = 1 + ports.instance
+    msgs = _tlog_messages(tlog_path, vehicle_sys)
+    assert len(msgs) > 100
+    tlog_lag = t_kill - msgs[-1][0]
+    assert tlog_lag <= LOG_LAG_BOUND_S, f"tlog ends {tlog_lag:.3f} s before the kill"
+
+    # Which sim time is the last CSV row? Its reference x equals the x of the pose setpoint
+    # sent for the same mission time (same function of time, shifted by the mission start).
+    sp = [(m.time_boot_ms * 1e-3, m.x) for _, m in msgs
+          if m.get_type() == "AIRBALL_POSE_SETPOINT" and m.get_srcSystem() == 255]
+    creep = [r for r in rows if r["t_s"] > 0.8]
+    assert creep and len(sp) > 10, "kill before the creep: nothing to match"
+    offsets = []
+    for r in creep[:: max(1, len(creep) // 20)]:
+        x = r["ref_x_m"]
+        for (s0, x0), (s1, x1) in zip(sp, sp[1:]):
+            if x0 <= x <= x1 and x1 > x0:
+                offsets.append(s0 + (s1 - s0) * (x - x0) / (x1 - x0) - r["t_s"])
+                break
+    assert offsets, "no pose setpoint matches the CSV reference"
+    offsets.sort()
+    t0_sim = offsets[len(offsets) // 2]
+    spread = offsets[-1] - offsets[0]
+    assert spread < 0.05, f"mission start inconsistent across rows: spread {spread:.3f} s"
+    last_row_sim = t0_sim + ts[-1]
+    # The truth behind a row reaches the runner just before the autopilot's telemetry for the
+    # same instant, so the last row may be newer than any telemetry: then it is as recent as
+    # the tlog's end.
+    wall = _wall_of_sim(msgs, last_row_sim, vehicle_sys)
+    csv_lag = t_kill - (wall if wall is not None else msgs[-1][0])
+    last_tel = max((m.time_boot_ms * 1e-3 for _, m in msgs if m.get_srcSystem() == vehicle_sys
+                    and getattr(m, "time_boot_ms", None) is not None), default=None)
+    print(f"mission start at sim {t0_sim:.3f} s (spread {spread * 1000:.1f} ms over "
+          f"{len(offsets)} rows); last row sim {last_row_sim:.3f} s, last telemetry "
+          f"{last_tel:.3f} s")
+    print(f"kill {len(rows)} rows in; tlog lag {tlog_lag * 1000:.0f} ms, CSV lag "
+          f"{csv_lag * 1000:.0f} ms (bound {LOG_LAG_BOUND_S * 1000:.0f} ms), partial line "
+          f"{len(partial)} bytes")
+    assert csv_lag <= LOG_LAG_BOUND_S, f"log.csv ends {csv_lag:.3f} s before the kill"
