@@ -217,3 +217,57 @@ fn inject_failure_answers_like_px4_and_reset_clears_every_fault() {
     sim.reset();
     assert_eq!(sim.faults(), Faults::none());
 }
+
+#[test]
+fn inject_failure_on_the_hil_link_is_applied_and_acknowledged() {
+    use mavlink_ext::airball::{COMMAND_LONG_DATA, MavCmd};
+    use sitl::server::codec::{FrameParser, FrameWriter};
+    use sitl::server::ingress::HilIngress;
+    use sitl::server::lockstep::{CommandWatchdog, LockstepState};
+
+    let (mut sim, _) = hovering(10);
+    let mut cmd = ActuatorCommand::default();
+    let mut watchdog = CommandWatchdog::new(200_000);
+    let mut hil_state = None;
+    let mut out = FrameWriter::new(1, 200);
+    let mut lockstep = LockstepState::new(4000);
+    // As the autopilot would send it: PX4 forwards INJECT_FAILURE to its simulator.
+    let mut w = FrameWriter::new(1, 1);
+    for (p1, p2, p3) in [(102.0, 2.0, 3.0), (4.0, 1.0, 0.0), (5.0, 1.0, 0.0)] {
+        w.push(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_INJECT_FAILURE,
+            param1: p1,
+            param2: p2,
+            param3: p3,
+            ..Default::default()
+        }));
+    }
+    let mut p = FrameParser::new();
+    p.push(&w.out);
+    while let Some(frame) = p.next_frame() {
+        let mut ingress = HilIngress {
+            cmd: &mut cmd,
+            watchdog: &mut watchdog,
+            hil_state: &mut hil_state,
+            out: &mut out,
+        };
+        assert_eq!(ingress.handle(frame, &mut sim, &mut lockstep), None);
+    }
+    assert!(sim.faults().servo_stuck[2] && sim.faults().gps_off);
+    let mut acks = FrameParser::new();
+    acks.push(&out.out);
+    let results: Vec<_> = std::iter::from_fn(|| acks.next_frame())
+        .filter_map(|f| match f.msg {
+            MavMessage::COMMAND_ACK(a) => Some((a.result, a.target_system, a.target_component)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        results,
+        vec![
+            (MavResult::MAV_RESULT_ACCEPTED, 1, 1),
+            (MavResult::MAV_RESULT_ACCEPTED, 1, 1),
+            (MavResult::MAV_RESULT_UNSUPPORTED, 1, 1),
+        ]
+    );
+}

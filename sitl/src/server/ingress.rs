@@ -6,9 +6,10 @@
 //! - HIL_ACTUATOR_CONTROLS latches the actuator command (all zero unless `mode` has
 //!   SAFETY_ARMED), feeds the command watchdog and, once lockstep takes part, yields a
 //!   lockstep [`Reply`] (step, or drain a reply to a frame sent while freewheeling);
-//! - COMMAND_LONG / COMMAND_INT are answered with a COMMAND_ACK at once; only
-//!   SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION is supported (the link is point-to-point, so
-//!   every command is ours whatever its target ids);
+//! - COMMAND_LONG / COMMAND_INT are answered with a COMMAND_ACK at once; supported are
+//!   SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION and (COMMAND_LONG) MAV_CMD_INJECT_FAILURE
+//!   ([`crate::faults`]); the link is point-to-point, so every command is ours whatever its
+//!   target ids;
 //! - everything else (HEARTBEAT included: PX4's first HEARTBEAT is only a wake-up) is ignored.
 //!
 //! Protocol: PX4 user guide "Simulation" and Gazebo Classic's `gazebo_mavlink_interface.cpp`
@@ -73,6 +74,12 @@ impl HilIngress<'_> {
                     .flags
                     .contains(HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP);
                 (lockstep_flag || lockstep.is_active()).then(|| lockstep.on_controls(a.time_usec))
+            }
+            MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_INJECT_FAILURE => {
+                // Fault injection (crate::faults), as PX4's simulator takes it on this link.
+                let result = sim.inject_failure(c.param1, c.param2, c.param3);
+                self.out.push(&messages::command_ack(c.command, result, from));
+                None
             }
             MavMessage::COMMAND_LONG(c) => {
                 self.on_command(c.command, c.param1, c.param2, from, sim);
