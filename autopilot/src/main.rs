@@ -4,6 +4,12 @@
 //! until the simulator is up; or `--io serial:DEVICE:BAUD` on the vehicle), serves MAVLink on
 //! the GCS link (UDP 18570+i → 14550) and the API link (UDP 14580+i → 14540+i), and runs the
 //! vehicle loop in lockstep with the plant's clock.
+//!
+//! Exposure: both links bind 127.0.0.1 unless `--bind` says otherwise (`--bind 0.0.0.0` on the
+//! onboard computer). MAVLink 2 signing: the key and timestamp live in `<params>.signing`
+//! (mode 0600); SETUP_SIGNING is obeyed only on `--signing-setup-link` (default `api` while
+//! bound to loopback, the companion's wire on a real vehicle; `none` otherwise, so a vehicle on
+//! a network cannot be provisioned from it unless the operator says so).
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -15,7 +21,10 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 
-use autopilot::link::{GcsServer, GeoPoint, LinkConfig, UdpEndpoint};
+use autopilot::link::signing_store::path_for_params;
+use autopilot::link::{
+    GcsServer, GeoPoint, LinkConfig, SetupLink, SigningLoad, SigningStore, UdpEndpoint,
+};
 use autopilot::params::{LoadOutcome, ParamPersistence, ParamStore};
 use autopilot::plant::geo::Home;
 use autopilot::plant::{PlantLink, PlantLinkConfig, PlantSpec};
@@ -48,9 +57,14 @@ struct Args {
     /// API link remote address (default 127.0.0.1:14540+instance).
     #[arg(long)]
     api_remote: Option<SocketAddr>,
-    /// Bind address for both links (default 127.0.0.1; anything else exposes the vehicle).
+    /// Bind address for both links (default 127.0.0.1; anything else, e.g. 0.0.0.0 on the
+    /// onboard computer, exposes the vehicle to the network).
     #[arg(long, default_value = "127.0.0.1")]
     bind: std::net::IpAddr,
+    /// Link trusted with SETUP_SIGNING (and unsigned frames under MAV_SIGN_CFG 1): gcs, api,
+    /// any or none (default: api when bound to loopback, none otherwise).
+    #[arg(long)]
+    signing_setup_link: Option<String>,
     /// Give up if the plant is not reachable within this many seconds (0 = retry forever).
     #[arg(long, default_value_t = 60.0)]
     connect_timeout_s: f64,
@@ -87,6 +101,13 @@ impl Args {
                 ep.bind.set_ip(self.bind);
             }
         }
+        links.core.signing_setup_link = match self.signing_setup_link.as_deref() {
+            None if self.bind.is_loopback() => SetupLink::Api,
+            None => SetupLink::None,
+            Some(s) => SetupLink::parse(s).with_context(|| {
+                format!("--signing-setup-link {s}: expected gcs, api, any or none")
+            })?,
+        };
         let t = self.connect_timeout_s;
         if !t.is_finite() || t < 0.0 {
             bail!("--connect-timeout-s must be ≥ 0 (got {t})");
@@ -142,7 +163,20 @@ fn run() -> Result<ExitCode> {
     let mut rt = Runtime::new(Vehicle::new(vcfg), home);
     rt.apply_failed_mask(&store);
     let links = cfg.links;
+    let (signing_store, signing_load) = match &cfg.params {
+        Some(p) => SigningStore::open(path_for_params(p)),
+        None => (SigningStore::disabled(), SigningLoad::Disabled),
+    };
+    match &signing_load {
+        SigningLoad::Failed(e) => eprintln!("airball-autopilot: {e}"),
+        SigningLoad::Loaded(s) if s.loose_permissions => eprintln!(
+            "airball-autopilot: warning: signing file is readable by others; it should be mode 0600"
+        ),
+        _ => {}
+    }
+    let stored = signing_load.stored();
     let mut server = GcsServer::new(links, store, persistence).context("MAVLink links")?;
+    server.core_mut().install_signing(signing_store, stored);
 
     let mut plant_cfg = PlantLinkConfig::for_instance(u8::try_from(cfg.instance).unwrap_or(0));
     plant_cfg.home = Home {
@@ -152,13 +186,23 @@ fn run() -> Result<ExitCode> {
     };
     plant_cfg.connect_timeout = cfg.connect_timeout;
     println!(
-        "airball-autopilot: instance {} system {} plant {:?} gcs {} api {}",
+        "airball-autopilot: instance {} system {} plant {:?} gcs {} api {} signing {} (setup link {:?})",
         cfg.instance,
         links.core.system_id,
         cfg.plant,
         describe(links.gcs),
         describe(links.api),
+        if stored.key.is_some() { "on" } else { "off" },
+        links.core.signing_setup_link,
     );
+    for ep in [links.gcs, links.api].into_iter().flatten() {
+        if !ep.bind.ip().is_loopback() {
+            eprintln!(
+                "airball-autopilot: warning: MAVLink bound to {}: reachable from the network",
+                ep.bind
+            );
+        }
+    }
     let mut plant = PlantLink::connect(cfg.plant.clone(), plant_cfg).context("plant link")?;
     println!("airball-autopilot: plant connected");
     let stop_flag = stop.clone();
@@ -169,6 +213,9 @@ fn run() -> Result<ExitCode> {
         Duration::from_millis(4),
         &move || stop_flag.load(Ordering::Relaxed),
     );
+    if let Err(e) = server.shutdown() {
+        eprintln!("airball-autopilot: {e}");
+    }
     let sim_s = stats.sim_time_us as f64 * 1e-6;
     println!(
         "airball-autopilot: stopped after {} ticks, {:.1} s sim in {:.1} s wall ({:.1}× real time), {} deadline misses, sensor dropouts {}",

@@ -1,11 +1,14 @@
 //! The protocol core: pure, synchronous MAVLink logic for all links, driven by the vehicle
-//! loop's clock. No sockets: frames in, an [`Outbox`] out. [`super::GcsServer`] wraps it with
-//! UDP; tests drive it directly with a fake clock and [`super::FakeVehicle`].
+//! loop's clock. No sockets: datagrams in, an [`Outbox`] (or signed frames, [`GcsCore::drain_frames`])
+//! out. [`super::GcsServer`] wraps it with UDP; tests drive it directly with a fake clock and
+//! [`super::FakeVehicle`]. Admission (signing, system-id enforcement) is in [`super::ingress`].
 
 use std::collections::VecDeque;
 
 use mavlink_ext::airball::{MavMessage, TIMESYNC_DATA};
 
+pub use super::ingress::RxStats;
+use super::ingress::{Guard, SETUP_SIGNING, SetupLink};
 use super::outbox::{Dest, LinkId, Outbox};
 use super::setpoint::{
     self, OffboardSetpoint, OffboardStats, PositionTargetMsg, Refusal, SetpointLimits,
@@ -13,7 +16,7 @@ use super::setpoint::{
 use super::streams::{IntervalError, LinkKind, StreamTable};
 use super::telemetry::{self, TelemetryContext};
 use super::vehicle::{Px4Mode, Severity, SystemStatus, VehicleApi, VehicleSnapshot};
-use super::wire::{FrameError, Reader, RxFrame, parse_datagram};
+use super::wire::{FrameError, Reader, RxFrame, parse_frames};
 use crate::link::geo::GeoPoint;
 use crate::mission::{MissionConfig, MissionItem, MissionProtocol, MissionType};
 use crate::params::{ParamPersistence, ParamProtocol, ParamStore, ParamStreamConfig, param_name};
@@ -36,6 +39,15 @@ pub struct CoreConfig {
     /// Minimum time between two STATUSTEXTs for the same setpoint refusal reason [µs] (5 s),
     /// so a 20 Hz stream of bad setpoints does not flood the operator.
     pub refusal_text_holdoff_us: u64,
+    /// The trusted link for SETUP_SIGNING and, under MAV_SIGN_CFG 1, unsigned frames (none:
+    /// the binary chooses one, see `--signing-setup-link`).
+    pub signing_setup_link: SetupLink,
+    /// Most frames dispatched from one datagram (128); the rest are dropped and counted. Clients
+    /// send one frame per datagram, and a 1,500-byte MTU holds at most 71 MAVLink frames, so only
+    /// a flood packs more; the cap bounds what one datagram can cost the loop.
+    pub max_frames_per_datagram: usize,
+    /// Interval of the loop-health NAMED_VALUE_INTs on every link [µs] (1 s; 0 = off).
+    pub health_interval_us: u64,
 }
 
 impl Default for CoreConfig {
@@ -48,29 +60,11 @@ impl Default for CoreConfig {
             param_stream: ParamStreamConfig::default(),
             dedupe_window_us: 1_000_000,
             refusal_text_holdoff_us: 5_000_000,
+            signing_setup_link: SetupLink::None,
+            max_frames_per_datagram: 128,
+            health_interval_us: 1_000_000,
         }
     }
-}
-
-/// Receive-side counters of one link.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct RxStats {
-    /// Frames that passed the CRC check.
-    pub frames: u64,
-    /// Frames with a bad checksum.
-    pub bad_crc: u64,
-    /// Bytes that were not a frame (garbage, truncated, unknown incompatibility flags).
-    pub malformed: u64,
-    /// Frames with a message id the dialect does not know.
-    pub unknown_msg: u64,
-    /// Known message ids the dialect could not decode (an enum value it lacks).
-    pub bad_enum: u64,
-    /// Signed frames (signing unsupported; dropped as the spec requires).
-    pub signed_dropped: u64,
-    /// Messages addressed to another system/component, or our own echo.
-    pub not_for_us: u64,
-    /// Well-formed messages this vehicle does not act on.
-    pub ignored: u64,
 }
 
 /// Command counters.
@@ -93,6 +87,8 @@ pub struct LinkState {
     pub streams: StreamTable,
     /// Receive counters.
     pub rx: RxStats,
+    /// Sequence number of the next frame sent on this link.
+    pub(super) tx_seq: u8,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,6 +117,12 @@ pub struct GcsCore {
     last_reached: u32,
     refusal_text_at: [Option<u64>; Refusal::COUNT],
     due: Vec<u32>,
+    /// Signing, system-id enforcement and their state.
+    pub(super) guard: Guard,
+    /// Vehicle time the next loop-health report is due [µs].
+    pub(super) health_due_us: u64,
+    /// Frame encoding buffer.
+    pub(super) tx_buf: Vec<u8>,
 }
 
 impl GcsCore {
@@ -139,8 +141,10 @@ impl GcsCore {
                     kind,
                     streams: StreamTable::new(kind),
                     rx: RxStats::default(),
+                    tx_seq: 0,
                 })
                 .collect(),
+            guard: Guard::new(&params),
             params: ParamProtocol::new(params, persistence, cfg.param_stream),
             mission: MissionProtocol::new(cfg.mission),
             out: Outbox::default(),
@@ -154,6 +158,8 @@ impl GcsCore {
             last_reached: 0,
             refusal_text_at: [None; Refusal::COUNT],
             due: Vec::new(),
+            health_due_us: 0,
+            tx_buf: Vec::with_capacity(300),
         }
     }
 
@@ -211,6 +217,7 @@ impl GcsCore {
     pub fn begin(&mut self, vehicle: &dyn VehicleApi) {
         self.snap = vehicle.snapshot();
         self.vehicle_touched = false;
+        self.guard.observe_clock(self.snap.unix_time_us);
     }
 
     /// Count a framing error on `link`.
@@ -249,10 +256,11 @@ impl GcsCore {
         }
     }
 
-    /// Handle one received datagram from `link`: every frame in it is parsed, checked and
-    /// dispatched; framing errors are counted. Returns whether any frame was valid (which is
-    /// what makes a UDP sender a known peer). This is the whole ingress path of a link: the
-    /// socket layer only moves bytes, and the fuzz targets drive this function.
+    /// Handle one received datagram from `link`: every frame in it is parsed, checked (CRC,
+    /// signing policy) and dispatched; errors and refusals are counted. Returns whether any frame
+    /// was admitted (which is what makes a UDP sender a known peer, so a refused sender gets no
+    /// telemetry). This is the whole ingress path of a link: the socket layer only moves bytes,
+    /// and the fuzz targets drive this function.
     pub fn receive_datagram(
         &mut self,
         now_us: u64,
@@ -260,18 +268,43 @@ impl GcsCore {
         dgram: &[u8],
         vehicle: &mut dyn VehicleApi,
     ) -> bool {
+        let Some(l) = self.links.get_mut(link) else {
+            return false;
+        };
+        l.rx.datagrams += 1;
         let mut any = false;
-        parse_datagram(dgram, |r| match r {
-            Ok(f) => {
-                any = true;
-                self.handle_frame(now_us, link, &f, vehicle);
+        let mut dispatched = 0usize;
+        parse_frames(dgram, |r| match r {
+            // Without a key a signature cannot be checked: dropped as before signing existed.
+            Ok(p) if p.trailer.is_some() && !self.guard.is_active() => {
+                self.frame_error(link, FrameError::Signed);
+            }
+            Ok(p) => {
+                if dispatched >= self.cfg.max_frames_per_datagram {
+                    self.links[link].rx.frames += 1;
+                    self.links[link].rx.shed += 1;
+                    return;
+                }
+                dispatched += 1;
+                if self.admit(now_us, link, &p) {
+                    any = true;
+                    self.handle_frame(now_us, link, &p.frame, vehicle);
+                }
             }
             Err(e) => self.frame_error(link, e),
         });
         any
     }
 
-    /// Handle one received frame from `link`.
+    /// The socket layer stopped reading `link` at its budget with datagrams still waiting.
+    pub fn note_deferred(&mut self, link: LinkId) {
+        if let Some(l) = self.links.get_mut(link) {
+            l.rx.deferred_polls += 1;
+        }
+    }
+
+    /// Handle one received frame from `link`, already admitted (tests call this directly; it
+    /// skips the signing check but not system-id enforcement).
     pub fn handle_frame(
         &mut self,
         now_us: u64,
@@ -290,12 +323,15 @@ impl GcsCore {
             self.not_for_us(link);
             return;
         }
+        if self.write_refused(now_us, link, f) {
+            return;
+        }
         let src = (f.sys_id, f.comp_id);
         let r = Reader(&f.payload);
         match f.msg_id {
             0 => {
                 // HEARTBEAT, by hand: a GCS may report a MAV_TYPE newer than the dialect.
-                if r.u8(4) == 6 {
+                if r.u8(4) == 6 && self.heartbeat_counts(f.sys_id) {
                     vehicle.gcs_heartbeat(now_us);
                 }
             }
@@ -400,6 +436,7 @@ impl GcsCore {
                 }
             }
             75 | 76 => self.handle_command_frame(now_us, link, f, vehicle),
+            SETUP_SIGNING => self.handle_setup_signing(now_us, link, f),
             82 => match f.decode() {
                 Ok(MavMessage::SET_ATTITUDE_TARGET(m)) => {
                     if !self.for_us(m.target_system, m.target_component) {
@@ -454,7 +491,7 @@ impl GcsCore {
                 _ => self.bad_enum(link),
             },
             _ => match f.decode() {
-                // REQUEST_DATA_STREAM (PX4 ignores it), GCS telemetry, SETUP_SIGNING, ...
+                // REQUEST_DATA_STREAM (PX4 ignores it), GCS telemetry, RADIO_STATUS, ...
                 Ok(_) => self.ignored(link),
                 Err(_) => self.bad_enum(link),
             },
@@ -543,6 +580,8 @@ impl GcsCore {
         }
         self.params.tick(now_us, &mut self.out);
         self.mission.tick(now_us, &mut self.out);
+        self.health_tick(now_us);
+        self.signing_tick(now_us);
     }
 
     /// Change a stream's rate on `link` as SET_MESSAGE_INTERVAL would: `interval_us` −1 off,

@@ -13,21 +13,33 @@
 //! - HEARTBEAT at 1 Hz from sysid 1+i / compid 1, autopilot PX4 (12), type HEXAROTOR (13),
 //!   CUSTOM_MODE_ENABLED always, PX4 `custom_mode` encoding, plus one at once on every arming,
 //!   mode or status change; sent unsolicited to the default remote before any peer appears.
-//! - MAVLink 2 out (own sequence per link), v1 and v2 in; frames with a bad CRC, unknown ids,
-//!   garbage and signed frames are counted ([`RxStats`]), never silently lost: a COMMAND whose id
-//!   the dialect lacks is still answered UNSUPPORTED.
+//! - MAVLink 2 out (own sequence per link), v1 and v2 in; frames with a bad CRC, unknown ids
+//!   and garbage are counted ([`RxStats`]), never silently lost: a COMMAND whose id the dialect
+//!   lacks is still answered UNSUPPORTED.
+//! - MAVLink 2 signing ([`signing`], policy in [`ingress`]): SETUP_SIGNING from the trusted
+//!   link, every frame signed while a key is set, MAV_SIGN_CFG for unsigned frames, key and
+//!   timestamp persisted ([`signing_store`]); SYSID_ENFORCE/SYSID_MYGCS for writes.
+//! - Bounded ingress: at most [`RxBudget`] per link per poll and
+//!   [`CoreConfig::max_frames_per_datagram`] per datagram, so a flood cannot starve the control
+//!   loop; loop health (deadline misses, deferred reads, refusals) as NAMED_VALUE_INT.
 //! - COMMAND_LONG/INT and SET_MODE → COMMAND_ACK to the sender; PARAM_* with bytewise ints;
 //!   MISSION_* upload/download/clear/set-current for mission, fence and rally; PING, TIMESYNC,
 //!   FTP NAK; telemetry at PX4's default rates, changed by SET_MESSAGE_INTERVAL.
 
 mod commands;
 mod core;
+mod egress;
 mod fake;
 pub mod geo;
+pub mod ingress;
 pub mod outbox;
+#[cfg(test)]
+mod security_tests;
 mod server;
 mod services;
 pub mod setpoint;
+pub mod signing;
+pub mod signing_store;
 pub mod streams;
 pub mod telemetry;
 mod udp;
@@ -38,12 +50,15 @@ pub use commands::{CommandIn, decode_mode, mav_cmd, mav_result};
 pub use core::{CommandStats, CoreConfig, GcsCore, LinkState, RxStats};
 pub use fake::FakeVehicle;
 pub use geo::GeoPoint;
+pub use ingress::{RxBudget, SetupLink};
 pub use outbox::{Dest, LinkId, Outbox, Outgoing};
 pub use server::{BindError, GcsServer, LinkConfig};
 pub use setpoint::{
     AttitudeSetpoint, Axes, OffboardSetpoint, OffboardStats, PoseSetpoint, Refusal, SetpointFrame,
     SetpointLimits, TrajectorySetpoint,
 };
+pub use signing::{SecretKey, Signing};
+pub use signing_store::{SigningLoad, SigningStore, StoredSigning};
 pub use streams::LinkKind;
 pub use udp::{TxStats, UdpEndpoint};
 pub use vehicle::{
@@ -51,4 +66,4 @@ pub use vehicle::{
     LandedState, MissionProgress, MissionRunState, Px4Mode, SensorBits, SensorHealth, Severity,
     StatusText, SystemStatus, VehicleApi, VehicleCommand, VehicleSnapshot,
 };
-pub use wire::{FrameError, Payload, RxFrame};
+pub use wire::{FrameError, ParsedFrame, Payload, RxFrame};

@@ -3,6 +3,7 @@
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
 
 use super::core::{CoreConfig, GcsCore};
+use super::ingress::RxBudget;
 use super::outbox::LinkId;
 use super::streams::LinkKind;
 use super::udp::{TxStats, UdpEndpoint, UdpLink};
@@ -20,6 +21,8 @@ pub struct LinkConfig {
     pub api: Option<UdpEndpoint>,
     /// Drop a learned peer after this much silence [µs, vehicle time] (10 s).
     pub peer_timeout_us: u64,
+    /// What one poll reads from each link at most.
+    pub rx_budget: RxBudget,
 }
 
 fn local(port: u16) -> SocketAddr {
@@ -30,6 +33,9 @@ impl LinkConfig {
     /// PX4 SITL conventions for instance `i` (mavlink_compat.md §1.1): system id 1 + i; GCS
     /// link 127.0.0.1:18570+i → 127.0.0.1:14550; API link 127.0.0.1:14580+i → 127.0.0.1:14540+i.
     /// (PX4 maps instances above 9 to 14549; Air-Ball keeps 14540+i so instances stay apart.)
+    /// Both links bind the loopback address: nothing off the machine reaches the vehicle unless
+    /// the binary is told otherwise (`--bind`), as PX4 SITL "does not route packets to external
+    /// interfaces by default".
     pub fn px4_sitl(instance: u16) -> Self {
         Self {
             core: CoreConfig {
@@ -45,6 +51,7 @@ impl LinkConfig {
                 remote: local(14540 + instance),
             }),
             peer_timeout_us: 10_000_000,
+            rx_budget: RxBudget::default(),
         }
     }
 }
@@ -98,30 +105,38 @@ impl GcsServer {
         })
     }
 
-    /// One poll at vehicle time `now_us`: drain every socket, handle each frame, then send the
-    /// replies and the telemetry that is due.
+    /// One poll at vehicle time `now_us`: read every socket up to the ingress budget, handle
+    /// each frame, then send the replies and the telemetry that is due.
     pub fn poll(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
         self.core.begin(vehicle);
         let core = &mut self.core;
         for (i, link) in self.links.iter_mut().enumerate() {
-            link.receive(now_us, |dgram| core.receive_datagram(now_us, i, dgram, vehicle));
+            let deferred = link.receive(now_us, self.cfg.rx_budget, |dgram| {
+                core.receive_datagram(now_us, i, dgram, vehicle)
+            });
+            if deferred {
+                core.note_deferred(i);
+            }
             link.expire(now_us, self.cfg.peer_timeout_us);
         }
         self.core.finish(now_us, vehicle);
         self.flush();
     }
 
-    /// Send everything queued in the core's outbox.
+    /// Send everything queued in the core's outbox (framed and signed by the core).
     pub fn flush(&mut self) {
-        let (sys, comp) = (self.cfg.core.system_id, self.cfg.core.component_id);
         let links = &mut self.links;
-        for out in self.core.outbox().drain() {
-            for (i, link) in links.iter_mut().enumerate() {
-                if out.dest.includes(i) {
-                    link.send(sys, comp, &out.payload);
-                }
+        self.core.drain_frames(|i, frame| {
+            if let Some(l) = links.get_mut(i) {
+                l.send_frame(frame);
             }
-        }
+        });
+    }
+
+    /// At shutdown: send what is queued and save the signing timestamp.
+    pub fn shutdown(&mut self) -> Result<(), super::signing_store::SigningFileError> {
+        self.flush();
+        self.core.save_signing()
     }
 
     /// The protocol core, mutable (e.g. [`GcsCore::set_message_interval`]).

@@ -6,12 +6,17 @@
 //! QGC and a script on the same link do not steal each other's stream (PX4 latches to a single
 //! peer). Peers silent for the timeout are dropped; the default remote is always kept.
 //! Non-blocking std sockets: the vehicle loop drains them each poll, so nothing runs when the
-//! loop is wedged (no heartbeat from a dead autopilot, mavlink.io heartbeat docs).
+//! loop is wedged (no heartbeat from a dead autopilot, mavlink.io heartbeat docs). Each poll
+//! reads at most an [`RxBudget`] per link: a flood cannot hold the loop past its deadline; what
+//! is not read waits in the socket buffer, and the kernel drops what does not fit (the loss a
+//! flooded radio link would have anyway). Frames arrive here already encoded (and signed) by the
+//! core.
 
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
+use std::time::Instant;
 
-use super::wire::{Payload, encode_v2};
+use super::ingress::RxBudget;
 
 /// Addresses of one UDP link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,8 +48,6 @@ struct Peer {
 
 /// Largest number of learned peers per link; the oldest is replaced beyond it.
 const MAX_PEERS: usize = 8;
-/// Largest number of datagrams drained per poll (bounds the time a flood can take).
-const MAX_DATAGRAMS_PER_POLL: usize = 512;
 
 /// A bound, non-blocking UDP link.
 #[derive(Debug)]
@@ -52,8 +55,6 @@ pub struct UdpLink {
     socket: UdpSocket,
     remote: SocketAddr,
     peers: Vec<Peer>,
-    seq: u8,
-    frame: Vec<u8>,
     rx: Vec<u8>,
     stats: TxStats,
 }
@@ -67,8 +68,6 @@ impl UdpLink {
             socket,
             remote: ep.remote,
             peers: Vec::new(),
-            seq: 0,
-            frame: Vec::with_capacity(300),
             rx: vec![0; 65_536],
             stats: TxStats::default(),
         })
@@ -94,10 +93,20 @@ impl UdpLink {
         self.stats
     }
 
-    /// Drain received datagrams. `handle` gets each datagram and returns whether it held at
-    /// least one valid frame; only then is the sender learned as a peer.
-    pub fn receive(&mut self, now_us: u64, mut handle: impl FnMut(&[u8]) -> bool) {
-        for _ in 0..MAX_DATAGRAMS_PER_POLL {
+    /// Read received datagrams, at most `budget`. `handle` gets each datagram and returns
+    /// whether it held at least one admitted frame; only then is the sender learned as a peer.
+    /// Returns true when reading stopped at the budget with datagrams still waiting.
+    pub fn receive(
+        &mut self,
+        now_us: u64,
+        budget: RxBudget,
+        mut handle: impl FnMut(&[u8]) -> bool,
+    ) -> bool {
+        let start = Instant::now();
+        for n in 0.. {
+            if n >= budget.max_datagrams || (n > 0 && start.elapsed() >= budget.max_time) {
+                return self.data_waiting();
+            }
             match self.socket.recv_from(&mut self.rx) {
                 Ok((n, from)) => {
                     if handle(&self.rx[..n]) {
@@ -115,6 +124,13 @@ impl UdpLink {
                 }
             }
         }
+        false
+    }
+
+    /// Is a datagram waiting (peek, nothing consumed)?
+    fn data_waiting(&self) -> bool {
+        let mut one = [0u8; 1];
+        self.socket.peek_from(&mut one).is_ok()
     }
 
     fn learn(&mut self, addr: SocketAddr, now_us: u64) {
@@ -147,14 +163,11 @@ impl UdpLink {
             .retain(|p| now_us.saturating_sub(p.last_seen_us) < timeout_us);
     }
 
-    /// Frame `payload` as MAVLink 2 with this link's sequence number and send it to the default
-    /// remote and every peer.
-    pub fn send(&mut self, sys_id: u8, comp_id: u8, payload: &Payload) {
-        encode_v2(&mut self.frame, self.seq, sys_id, comp_id, payload);
-        self.seq = self.seq.wrapping_add(1);
+    /// Send one encoded frame to the default remote and every peer.
+    pub fn send_frame(&mut self, frame: &[u8]) {
         let dests = std::iter::once(self.remote).chain(self.peers.iter().map(|p| p.addr));
         for to in dests {
-            match self.socket.send_to(&self.frame, to) {
+            match self.socket.send_to(frame, to) {
                 Ok(n) => {
                     self.stats.datagrams += 1;
                     self.stats.bytes += n as u64;

@@ -5,10 +5,14 @@
 //! COMMAND_ACK UNSUPPORTED, mavlink_compat.md §4.1 and clients.md §6.6) and must count what it
 //! drops. Serialization follows <https://mavlink.io/en/guide/serialization.html>: CRC-16/MCRF4XX
 //! over everything after the start byte plus the message's CRC_EXTRA; MAVLink 2 payloads have
-//! their trailing zeros trimmed on the wire and are zero-extended on receive.
+//! their trailing zeros trimmed on the wire and are zero-extended on receive. Signed MAVLink 2
+//! frames (13-byte trailer, mavlink.io "Message Signing") are parsed with their trailer and the
+//! bytes the signature covers ([`parse_frames`]); checking them is [`super::signing`]'s job.
 
 use mavlink_ext::airball::MavMessage;
 use mavlink_ext::{MavlinkVersion, Message, calculate_crc};
+
+use super::signing::{self, SecretKey, TRAILER_LEN, Trailer};
 
 /// Maximum MAVLink payload length [bytes].
 pub const MAX_PAYLOAD: usize = 255;
@@ -18,8 +22,6 @@ const STX_V1: u8 = 0xFE;
 const STX_V2: u8 = 0xFD;
 /// MAVLink 2 incompatibility flag: the frame is signed (13-byte trailer).
 const IFLAG_SIGNED: u8 = 0x01;
-/// Length of the MAVLink 2 signature trailer [bytes].
-const SIGNATURE_LEN: usize = 13;
 
 /// One received frame that passed the CRC check, payload zero-extended to 255 bytes.
 #[derive(Clone)]
@@ -107,9 +109,21 @@ pub enum FrameError {
     /// A well-formed frame with a message id the dialect does not know (its CRC cannot be
     /// checked without CRC_EXTRA).
     UnknownMessage(u32),
-    /// A signed MAVLink 2 frame. Signing is not supported, and the spec says a receiver that
-    /// does not support signing drops signed frames (mavlink_compat.md §13).
+    /// A signed MAVLink 2 frame that cannot be verified: from [`parse_datagram`] always, and in
+    /// the vehicle while no signing key is set (mavlink_compat.md §13: a receiver that cannot
+    /// check signatures drops signed frames).
     Signed,
+}
+
+/// A frame with what signing needs: its trailer and the bytes the signature covers.
+#[derive(Debug, Clone)]
+pub struct ParsedFrame<'a> {
+    /// The frame.
+    pub frame: RxFrame,
+    /// The signature trailer of a signed MAVLink 2 frame.
+    pub trailer: Option<Trailer>,
+    /// Start byte through CRC as received (what the signature covers).
+    pub signed_bytes: &'a [u8],
 }
 
 /// Whether the dialect knows `msg_id` (a CRC_EXTRA of 0 is legal, so 0 alone is not proof).
@@ -124,8 +138,21 @@ fn known_message(msg_id: u32) -> Option<u8> {
 
 /// Split a datagram into frames. `sink` receives every frame or error in order. Garbage between
 /// frames is reported once per run as [`FrameError::Malformed`]; after a bad CRC the scan resumes
-/// one byte later, so a corrupt frame cannot hide a good one behind it.
+/// one byte later, so a corrupt frame cannot hide a good one behind it. A signed frame is
+/// [`FrameError::Signed`] here: whoever cannot check its signature must not trust it (the
+/// vehicle checks them through [`parse_frames`]).
 pub fn parse_datagram(buf: &[u8], mut sink: impl FnMut(Result<RxFrame, FrameError>)) {
+    parse_frames(buf, |r| {
+        sink(match r {
+            Ok(p) if p.trailer.is_some() => Err(FrameError::Signed),
+            Ok(p) => Ok(p.frame),
+            Err(e) => Err(e),
+        })
+    });
+}
+
+/// [`parse_datagram`] with each frame's signature trailer and signed bytes.
+pub fn parse_frames<'a>(buf: &'a [u8], mut sink: impl FnMut(Result<ParsedFrame<'a>, FrameError>)) {
     let mut i = 0;
     let mut in_garbage = false;
     while i < buf.len() {
@@ -159,7 +186,7 @@ pub fn parse_datagram(buf: &[u8], mut sink: impl FnMut(Result<RxFrame, FrameErro
 }
 
 /// Parse one frame at the start of `b`. On error returns how many bytes to skip.
-fn parse_one(b: &[u8]) -> Result<(RxFrame, usize), (FrameError, usize)> {
+fn parse_one(b: &[u8]) -> Result<(ParsedFrame<'_>, usize), (FrameError, usize)> {
     let v2 = b[0] == STX_V2;
     let header = if v2 { 10 } else { 6 };
     if b.len() < header + 2 {
@@ -173,7 +200,7 @@ fn parse_one(b: &[u8]) -> Result<(RxFrame, usize), (FrameError, usize)> {
         (0, b[2], b[3], b[4], u32::from(b[5]))
     };
     let signed = incompat & IFLAG_SIGNED != 0;
-    let total = header + len + 2 + if signed { SIGNATURE_LEN } else { 0 };
+    let total = header + len + 2 + if signed { TRAILER_LEN } else { 0 };
     if b.len() < total {
         return Err((FrameError::Malformed, b.len()));
     }
@@ -188,9 +215,12 @@ fn parse_one(b: &[u8]) -> Result<(RxFrame, usize), (FrameError, usize)> {
     if calculate_crc(&b[1..header + len], extra) != crc_rx {
         return Err((FrameError::BadCrc, 1));
     }
-    if signed {
-        return Err((FrameError::Signed, total));
-    }
+    let crc_end = header + len + 2;
+    let trailer = b
+        .get(crc_end..crc_end + TRAILER_LEN)
+        .filter(|_| signed)
+        .and_then(|t| <&[u8; TRAILER_LEN]>::try_from(t).ok())
+        .map(Trailer::parse);
     let mut payload = [0u8; MAX_PAYLOAD];
     payload[..len].copy_from_slice(&b[header..header + len]);
     let version = if v2 {
@@ -199,14 +229,18 @@ fn parse_one(b: &[u8]) -> Result<(RxFrame, usize), (FrameError, usize)> {
         MavlinkVersion::V1
     };
     Ok((
-        RxFrame {
-            version,
-            seq,
-            sys_id,
-            comp_id,
-            msg_id,
-            len,
-            payload,
+        ParsedFrame {
+            frame: RxFrame {
+                version,
+                seq,
+                sys_id,
+                comp_id,
+                msg_id,
+                len,
+                payload,
+            },
+            trailer,
+            signed_bytes: &b[..crc_end],
         },
         total,
     ))
@@ -261,12 +295,46 @@ impl Payload {
 
 /// Encode a MAVLink 2 frame into `out` (cleared first). Returns the frame length.
 pub fn encode_v2(out: &mut Vec<u8>, seq: u8, sys_id: u8, comp_id: u8, p: &Payload) -> usize {
+    encode_v2_flags(out, seq, sys_id, comp_id, p, 0)
+}
+
+/// Encode a signed MAVLink 2 frame: the signed flag is set before the CRC is computed (the CRC
+/// covers it), then the trailer for `link_id` and `timestamp` [10 µs ticks since 2015] follows.
+#[allow(clippy::too_many_arguments)]
+pub fn encode_v2_signed(
+    out: &mut Vec<u8>,
+    seq: u8,
+    sys_id: u8,
+    comp_id: u8,
+    p: &Payload,
+    key: &SecretKey,
+    link_id: u8,
+    timestamp: u64,
+) -> usize {
+    encode_v2_flags(out, seq, sys_id, comp_id, p, IFLAG_SIGNED);
+    let t = Trailer {
+        link_id,
+        timestamp,
+        signature: signing::signature(key, out, link_id, timestamp),
+    };
+    out.extend_from_slice(&t.encode());
+    out.len()
+}
+
+fn encode_v2_flags(
+    out: &mut Vec<u8>,
+    seq: u8,
+    sys_id: u8,
+    comp_id: u8,
+    p: &Payload,
+    incompat: u8,
+) -> usize {
     out.clear();
     let id = p.msg_id;
     out.extend_from_slice(&[
         STX_V2,
         p.len as u8,
-        0,
+        incompat,
         0,
         seq,
         sys_id,
@@ -429,6 +497,63 @@ mod tests {
         let mut got = Vec::new();
         parse_datagram(&hb[..hb.len() - 3], |r| got.push(r.err()));
         assert_eq!(got, vec![Some(FrameError::Malformed)]);
+    }
+
+    fn hex(s: &str) -> Vec<u8> {
+        (0..s.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+            .collect()
+    }
+
+    /// A GCS heartbeat signed by pymavlink 2.4.50 (`sign_packet`) with key 0, 1, …, 31, link id
+    /// 3 and timestamp 0x12_3456_789A: the interop reference for both directions.
+    const PYMAVLINK_SIGNED_HB: &str =
+        "fd09010000ffbe000000000000000608000403dab0039a78563412004816aa6eb113";
+
+    fn reference_key() -> SecretKey {
+        SecretKey::new(std::array::from_fn(|i| i as u8)).unwrap()
+    }
+
+    #[test]
+    fn signed_frames_match_pymavlink_byte_for_byte() {
+        let p = Payload::from_raw(0, &[0, 0, 0, 0, 6, 8, 0, 4, 3]);
+        let mut buf = Vec::new();
+        encode_v2_signed(
+            &mut buf,
+            0,
+            255,
+            190,
+            &p,
+            &reference_key(),
+            3,
+            0x12_3456_789A,
+        );
+        assert_eq!(buf, hex(PYMAVLINK_SIGNED_HB));
+    }
+
+    #[test]
+    fn signed_frames_parse_with_their_trailer_and_verify() {
+        let bytes = hex(PYMAVLINK_SIGNED_HB);
+        let mut got = Vec::new();
+        parse_frames(&bytes, |r| {
+            let p = r.unwrap();
+            got.push((p.frame.msg_id, p.trailer, p.signed_bytes.to_vec()));
+        });
+        let (id, trailer, covered) = got.pop().unwrap();
+        let t = trailer.unwrap();
+        assert_eq!((id, t.link_id, t.timestamp), (0, 3, 0x12_3456_789A));
+        assert_eq!(covered, bytes[..bytes.len() - 13]);
+        let mut s = signing::Signing::with_key(Some(reference_key()), 0);
+        assert_eq!(s.verify(255, 190, &covered, &t), signing::Verdict::Valid);
+        // The plain parser cannot check it, so it does not deliver it.
+        let mut got = Vec::new();
+        parse_datagram(&bytes, |r| got.push(r.err()));
+        assert_eq!(got, vec![Some(FrameError::Signed)]);
+        // An unsigned frame has no trailer.
+        let mut plain = Vec::new();
+        encode_v2(&mut plain, 0, 1, 1, &Payload::from_message(&heartbeat()));
+        parse_frames(&plain, |r| assert!(r.unwrap().trailer.is_none()));
     }
 
     #[test]
