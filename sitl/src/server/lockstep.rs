@@ -129,10 +129,11 @@ impl Every {
         if now_us < self.next_us {
             return false;
         }
-        self.next_us += self.interval_us;
+        // Saturating: the interval comes from the link (SET_MESSAGE_INTERVAL) and may be huge.
+        self.next_us = self.next_us.saturating_add(self.interval_us);
         if self.next_us <= now_us {
             // Fell behind (e.g. a coarse caller); do not burst to catch up.
-            self.next_us = now_us + self.interval_us;
+            self.next_us = now_us.saturating_add(self.interval_us);
         }
         true
     }
