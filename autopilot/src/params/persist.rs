@@ -133,12 +133,9 @@ pub fn render(store: &ParamStore) -> String {
     s
 }
 
-/// Write `store` to `path` atomically (temp file in the same directory, fsync, rename).
-pub fn save_file(path: &Path, store: &ParamStore) -> Result<(), ParamFileError> {
-    let io = |source| ParamFileError::Io {
-        path: path.to_owned(),
-        source,
-    };
+/// The temporary file a save writes before renaming it over `path` (same directory, so the
+/// rename is atomic; hidden, so an operator does not mistake it for the live file).
+pub fn temp_path(path: &Path) -> PathBuf {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
         _ => PathBuf::from("."),
@@ -147,25 +144,40 @@ pub fn save_file(path: &Path, store: &ParamStore) -> Result<(), ParamFileError> 
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "params".to_owned());
-    let tmp = dir.join(format!(".{name}.tmp"));
+    dir.join(format!(".{name}.tmp"))
+}
+
+/// Replace `path` with `bytes` atomically: temporary file in the same directory, written and
+/// fsynced, renamed over `path`, then the directory fsynced. A process killed at any instant
+/// leaves `path` either as it was or complete with `bytes` (rename(2) is atomic), and a crash of
+/// the machine after this returns cannot bring the old content back. A kill inside leaves at
+/// most the temporary file behind, which the next save overwrites.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = temp_path(path);
     let write = || -> std::io::Result<()> {
         let mut f = File::create(&tmp)?;
-        f.write_all(render(store).as_bytes())?;
+        f.write_all(bytes)?;
         f.sync_all()
     };
-    if let Err(e) = write() {
+    if let Err(e) = write().and_then(|()| fs::rename(&tmp, path)) {
         let _ = fs::remove_file(&tmp);
-        return Err(io(e));
-    }
-    if let Err(e) = fs::rename(&tmp, path) {
-        let _ = fs::remove_file(&tmp);
-        return Err(io(e));
+        return Err(e);
     }
     // Make the rename itself durable; failure here leaves a valid file either way.
-    if let Ok(d) = File::open(&dir) {
+    if let Some(dir) = tmp.parent()
+        && let Ok(d) = File::open(dir)
+    {
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+/// Write `store` to `path` atomically ([`write_atomic`]).
+pub fn save_file(path: &Path, store: &ParamStore) -> Result<(), ParamFileError> {
+    write_atomic(path, render(store).as_bytes()).map_err(|source| ParamFileError::Io {
+        path: path.to_owned(),
+        source,
+    })
 }
 
 /// Counters of the persistence layer.
@@ -197,6 +209,9 @@ impl ParamPersistence {
     /// or unreadable one leaves the defaults in `store` and blocks saving (see module docs).
     pub fn open(path: impl Into<PathBuf>, store: &mut ParamStore) -> (Self, LoadOutcome) {
         let path = path.into();
+        // A process killed inside a save leaves its temporary file; it was never the live file
+        // (the rename did not happen), so it holds nothing the live file lacks.
+        let _ = fs::remove_file(temp_path(&path));
         if !path.exists() {
             return (
                 Self {
@@ -263,5 +278,63 @@ impl ParamPersistence {
     /// Counters.
     pub fn stats(&self) -> PersistStats {
         self.stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch_dir(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("airball-persist-{tag}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        fs::create_dir_all(&d).expect("scratch dir");
+        d
+    }
+
+    #[test]
+    fn write_atomic_replaces_the_whole_file_and_leaves_no_temporary() {
+        let d = scratch_dir("replace");
+        let path = d.join("params.toml");
+        write_atomic(&path, b"[params]\nA = 1\n").expect("first write");
+        write_atomic(&path, b"[params]\n").expect("second, shorter write");
+        assert_eq!(fs::read(&path).expect("read"), b"[params]\n");
+        assert!(!temp_path(&path).exists());
+        let _ = fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn a_save_killed_midway_is_invisible_and_its_temporary_is_cleared_at_open() {
+        let d = scratch_dir("killed");
+        let path = d.join("params.toml");
+        let mut store = ParamStore::new();
+        store
+            .set("MIS_TAKEOFF_ALT", ParamValue::Float(4.0))
+            .expect("in range");
+        save_file(&path, &store).expect("save");
+        // What a SIGKILL between create and rename leaves: a torn temporary beside the file.
+        fs::write(temp_path(&path), b"[params]\nMIS_TAKEOFF_A").expect("torn temp");
+        let mut loaded = ParamStore::new();
+        let (p, outcome) = ParamPersistence::open(&path, &mut loaded);
+        assert!(
+            matches!(outcome, LoadOutcome::Loaded(ref r) if r.applied == 1),
+            "{outcome:?}"
+        );
+        assert!(!p.is_blocked());
+        assert_eq!(loaded.get_f32("MIS_TAKEOFF_ALT"), Some(4.0));
+        assert!(!temp_path(&path).exists(), "stale temporary not cleared");
+        let _ = fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn temp_path_is_a_hidden_sibling() {
+        assert_eq!(
+            temp_path(Path::new("/a/b/params.toml")),
+            PathBuf::from("/a/b/.params.toml.tmp")
+        );
+        assert_eq!(
+            temp_path(Path::new("p.toml")),
+            PathBuf::from("./.p.toml.tmp")
+        );
     }
 }

@@ -1,13 +1,21 @@
 //! The run log: ground truth, reference, tracked setpoint and rotor state combined into
-//! [`LogRow`]s, streamed to CSV (flushed regularly, so a killed run's log reads up to the kill)
-//! and kept in memory for the report.
+//! [`LogRow`]s, streamed to CSV and kept in memory for the report.
+//!
+//! A killed run's CSV reads up to shortly before the kill: [`RunLog`] flushes itself at the
+//! first row [`FLUSH_INTERVAL`] (200 ms wall, the tlog's bound) or more after its last flush,
+//! whatever its caller does, so at most that interval (plus the gap to the next row, 20 ms of
+//! sim time at the 50 Hz log rate) of rows sits in memory. The file may end in a partial row
+//! (the CSV writer also writes its 8 KiB buffer out when it fills, mid-row): a reader of a
+//! killed run's log takes the rows up to the last newline.
 
 use std::fs::File;
 use std::path::Path;
+use std::time::{Duration, Instant};
 
 use mavlink_ext::airball::{MavMessage, ODOMETRY_DATA};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
+use super::tlog::FLUSH_INTERVAL;
 use super::vehicle::Actuators;
 use crate::Reference;
 use crate::report::{LogRow, LogSample, LogWriter, ROTORS, ReportError};
@@ -96,10 +104,12 @@ pub fn build_row(
     })
 }
 
-/// Rows in memory and, when created on a file, in CSV.
+/// Rows in memory and, when created on a file, in CSV (flushed every [`FLUSH_INTERVAL`]).
 pub struct RunLog {
     writer: Option<LogWriter<File>>,
     rows: Vec<LogRow>,
+    flush_interval: Duration,
+    last_flush: Instant,
 }
 
 impl RunLog {
@@ -107,7 +117,7 @@ impl RunLog {
     pub fn create(path: impl AsRef<Path>) -> Result<Self, ReportError> {
         Ok(Self {
             writer: Some(LogWriter::create(path)?),
-            rows: Vec::new(),
+            ..Self::in_memory()
         })
     }
 
@@ -116,20 +126,32 @@ impl RunLog {
         Self {
             writer: None,
             rows: Vec::new(),
+            flush_interval: FLUSH_INTERVAL,
+            last_flush: Instant::now(),
         }
     }
 
-    /// Append a row.
+    /// The same log flushing itself every `interval` (`Duration::ZERO`: after every row).
+    pub fn with_flush_interval(mut self, interval: Duration) -> Self {
+        self.flush_interval = interval;
+        self
+    }
+
+    /// Append a row; flushes when the interval is due.
     pub fn push(&mut self, row: LogRow) -> Result<(), ReportError> {
         if let Some(w) = self.writer.as_mut() {
             w.write(&row)?;
         }
         self.rows.push(row);
+        if self.last_flush.elapsed() >= self.flush_interval {
+            self.flush()?;
+        }
         Ok(())
     }
 
     /// Write buffered rows to the file.
     pub fn flush(&mut self) -> Result<(), ReportError> {
+        self.last_flush = Instant::now();
         match self.writer.as_mut() {
             Some(w) => w.flush(),
             None => Ok(()),
@@ -145,5 +167,77 @@ impl RunLog {
     pub fn finish(mut self) -> Result<Vec<LogRow>, ReportError> {
         self.flush()?;
         Ok(std::mem::take(&mut self.rows))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::read_log;
+
+    fn row(t_s: f64) -> LogRow {
+        let truth = TruthSample {
+            time_us: (t_s * 1e6) as u64,
+            p_ned: Vector3::new(0.0, 0.0, -3.0),
+            v_ned: Vector3::zeros(),
+            q_ned_frd: UnitQuaternion::identity(),
+            omega_frd: Vector3::zeros(),
+        };
+        let reference = Reference {
+            t_s,
+            segment: 0,
+            p_ned: Vector3::new(0.0, 0.0, -3.0),
+            v_ned: Vector3::zeros(),
+            a_ned: Vector3::zeros(),
+            q_ned_frd: UnitQuaternion::identity(),
+            omega_frd: Vector3::zeros(),
+            omega_dot_frd: Vector3::zeros(),
+        };
+        build_row(t_s, &reference, &truth, &Vector3::zeros(), None, None)
+    }
+
+    fn scratch(tag: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("airball-runlog-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("scratch dir");
+        d.join("log.csv")
+    }
+
+    #[test]
+    fn rows_reach_the_file_once_the_interval_is_due_without_a_caller_flush() {
+        let path = scratch("interval");
+        let mut log = RunLog::create(&path)
+            .expect("create")
+            .with_flush_interval(Duration::from_millis(30));
+        log.push(row(0.0)).expect("push");
+        assert_eq!(
+            std::fs::metadata(&path).expect("stat").len(),
+            0,
+            "flushed early"
+        );
+        std::thread::sleep(Duration::from_millis(40));
+        log.push(row(0.02)).expect("push");
+        // Read while the log is still open, as after a kill: both rows, whole.
+        let rows = read_log(&path).expect("read back");
+        assert_eq!(
+            rows.iter().map(|r| r.t_s).collect::<Vec<_>>(),
+            vec![0.0, 0.02]
+        );
+        drop(log);
+        let _ = std::fs::remove_dir_all(path.parent().expect("dir"));
+    }
+
+    #[test]
+    fn zero_interval_flushes_every_row() {
+        let path = scratch("zero");
+        let mut log = RunLog::create(&path)
+            .expect("create")
+            .with_flush_interval(Duration::ZERO);
+        for k in 0..3 {
+            log.push(row(f64::from(k) * 0.02)).expect("push");
+            assert_eq!(read_log(&path).expect("read back").len(), k as usize + 1);
+        }
+        assert_eq!(log.finish().expect("finish").len(), 3);
+        let _ = std::fs::remove_dir_all(path.parent().expect("dir"));
     }
 }

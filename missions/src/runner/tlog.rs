@@ -2,11 +2,22 @@
 //! UNIX timestamp [µs] followed by the raw frame bytes. This is the format QGroundControl and
 //! MAVProxy write and pymavlink (`mavutil.mavlink_connection("x.tlog")`), MAVExplorer and
 //! `mavlogdump.py` read.
+//!
+//! Durability against a killed run: records are buffered (one `write(2)` per 64 KiB instead of
+//! per frame), and the writer flushes itself at the first write [`FLUSH_INTERVAL`] or more after
+//! its last flush, whoever the caller is. A record therefore reaches the operating system at
+//! most one interval (plus the gap to the next record: telemetry arrives every few ms) after it
+//! was written, and a SIGKILL of the runner loses at most that much of the log. Flushing moves
+//! bytes into the page cache (it survives the process, not a power cut: no fsync).
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// Longest time buffered records wait for a flush while records keep coming [wall] (200 ms: at
+/// most a fifth of a second of log lost to a kill, at five `write(2)` calls a second).
+pub const FLUSH_INTERVAL: Duration = Duration::from_millis(200);
 
 use super::frame::leading_frame_len;
 
@@ -17,10 +28,13 @@ pub fn unix_time_us() -> u64 {
         .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX))
 }
 
-/// Appends records to a telemetry log, buffered; [`TlogWriter::flush`] makes them durable.
+/// Appends records to a telemetry log, buffered; flushed by [`TlogWriter::flush`] and by
+/// itself every [`FLUSH_INTERVAL`] (module docs).
 pub struct TlogWriter<W: Write> {
     inner: BufWriter<W>,
     records: u64,
+    flush_interval: Duration,
+    last_flush: Instant,
 }
 
 impl TlogWriter<File> {
@@ -36,19 +50,32 @@ impl<W: Write> TlogWriter<W> {
         Self {
             inner: BufWriter::with_capacity(64 * 1024, writer),
             records: 0,
+            flush_interval: FLUSH_INTERVAL,
+            last_flush: Instant::now(),
         }
     }
 
-    /// Append one frame received or sent at `unix_us`.
+    /// The same writer flushing itself every `interval` instead of [`FLUSH_INTERVAL`]
+    /// (`Duration::ZERO`: after every record).
+    pub fn with_flush_interval(mut self, interval: Duration) -> Self {
+        self.flush_interval = interval;
+        self
+    }
+
+    /// Append one frame received or sent at `unix_us`; flushes when the interval is due.
     pub fn write(&mut self, unix_us: u64, frame: &[u8]) -> io::Result<()> {
         self.inner.write_all(&unix_us.to_be_bytes())?;
         self.inner.write_all(frame)?;
         self.records += 1;
+        if self.last_flush.elapsed() >= self.flush_interval {
+            self.flush()?;
+        }
         Ok(())
     }
 
     /// Push buffered records to the writer.
     pub fn flush(&mut self) -> io::Result<()> {
+        self.last_flush = Instant::now();
         self.inner.flush()
     }
 
@@ -122,4 +149,56 @@ pub fn parse_tlog(bytes: &[u8]) -> Result<Tlog, TlogError> {
         i += 8 + n;
     }
     Ok(log)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::RefCell;
+    use std::rc::Rc;
+
+    /// A writer whose bytes the test can see while the TlogWriter still owns it.
+    #[derive(Clone, Default)]
+    struct Shared(Rc<RefCell<Vec<u8>>>);
+
+    impl Write for Shared {
+        fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+            self.0.borrow_mut().extend_from_slice(buf);
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> io::Result<()> {
+            Ok(())
+        }
+    }
+
+    const FRAME: [u8; 12] = [0xFD, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0x12, 0x34];
+
+    #[test]
+    fn records_reach_the_file_once_the_interval_is_due() {
+        let out = Shared::default();
+        let mut w = TlogWriter::new(out.clone()).with_flush_interval(Duration::from_millis(30));
+        w.write(1, &FRAME).expect("write");
+        assert!(out.0.borrow().is_empty(), "flushed before the interval");
+        std::thread::sleep(Duration::from_millis(40));
+        w.write(2, &FRAME).expect("write");
+        // Both records, whole: the flush comes after a complete record.
+        assert_eq!(out.0.borrow().len(), 2 * (8 + FRAME.len()));
+        let log = parse_tlog(&out.0.borrow()).expect("parse");
+        assert_eq!(log.records.len(), 2);
+        assert_eq!(log.trailing_bytes, 0);
+    }
+
+    #[test]
+    fn zero_interval_flushes_every_record_and_default_is_the_documented_bound() {
+        let out = Shared::default();
+        let mut w = TlogWriter::new(out.clone()).with_flush_interval(Duration::ZERO);
+        for t in 0..3 {
+            w.write(t, &FRAME).expect("write");
+            assert_eq!(
+                out.0.borrow().len() as u64,
+                (t + 1) * (8 + FRAME.len() as u64)
+            );
+        }
+        assert_eq!(TlogWriter::new(Vec::new()).flush_interval, FLUSH_INTERVAL);
+    }
 }
