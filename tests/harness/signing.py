@@ -61,6 +61,7 @@ class Health:
     def __init__(self, v):
         self.v = v
         self.values = {}
+        self.maxima = {}
         self.texts = []
 
     def note(self, m):
@@ -69,7 +70,9 @@ class Health:
         t = m.get_type()
         if t == "NAMED_VALUE_INT" and m.get_srcComponent() == 1:
             name = m.name if isinstance(m.name, str) else m.name.decode("ascii", "replace")
-            self.values[name.rstrip("\x00")] = m.value
+            name = name.rstrip("\x00")
+            self.values[name] = m.value
+            self.maxima[name] = max(m.value, self.maxima.get(name, m.value))
         elif t == "STATUSTEXT":
             self.texts.append(m.text)
 

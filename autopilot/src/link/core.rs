@@ -121,6 +121,8 @@ pub struct GcsCore {
     pub(super) guard: Guard,
     /// Vehicle time the next loop-health report is due [µs].
     pub(super) health_due_us: u64,
+    /// Longest poll (read, handle, send) since the last loop-health report [µs of wall time].
+    pub(super) poll_max_us: u64,
     /// Frame encoding buffer.
     pub(super) tx_buf: Vec<u8>,
 }
@@ -159,6 +161,7 @@ impl GcsCore {
             refusal_text_at: [None; Refusal::COUNT],
             due: Vec::new(),
             health_due_us: 0,
+            poll_max_us: 0,
             tx_buf: Vec::with_capacity(300),
         }
     }

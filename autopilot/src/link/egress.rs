@@ -10,6 +10,7 @@
 //! | name | value |
 //! |---|---|
 //! | `DL_MISS` | control ticks that overran their deadline since boot (the runtime's count) |
+//! | `POLL_MAX` | longest link poll (read, handle, send) since the last report [µs, wall] |
 //! | `RX_DGRAM` | datagrams received on this link |
 //! | `RX_DEFER` | polls that left datagrams in the socket at the ingress budget |
 //! | `RX_SHED` | frames dropped beyond the per-datagram cap |
@@ -23,6 +24,8 @@
 //! verified).
 
 use mavlink_ext::airball::{MavMessage, NAMED_VALUE_INT_DATA};
+
+use std::time::Duration;
 
 use super::core::GcsCore;
 use super::outbox::{Dest, LinkId};
@@ -64,6 +67,12 @@ impl GcsCore {
         }
     }
 
+    /// The socket layer's poll took `t` of wall time (reported as the interval's maximum).
+    pub fn note_poll_time(&mut self, t: Duration) {
+        let us = u64::try_from(t.as_micros()).unwrap_or(u64::MAX);
+        self.poll_max_us = self.poll_max_us.max(us);
+    }
+
     /// Queue the loop-health report when it is due.
     pub(super) fn health_tick(&mut self, now_us: u64) {
         let every = self.cfg.health_interval_us;
@@ -73,10 +82,12 @@ impl GcsCore {
         self.health_due_us = now_us.saturating_add(every);
         let ms = (now_us / 1000) as u32;
         let misses = u64::from(self.snap.controller.deadline_misses);
+        let poll_max = std::mem::take(&mut self.poll_max_us);
         for i in 0..self.links.len() {
             let rx = self.links[i].rx;
             let mut send = |name: &str, v: u64| self.out.send(Dest::Link(i), &named(ms, name, v));
             send("DL_MISS", misses);
+            send("POLL_MAX", poll_max);
             send("RX_DGRAM", rx.datagrams);
             send("RX_DEFER", rx.deferred_polls);
             send("RX_SHED", rx.shed);

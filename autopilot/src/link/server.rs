@@ -1,6 +1,7 @@
 //! [`GcsServer`]: the UDP links around the protocol core, polled by the vehicle loop.
 
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
+use std::time::Instant;
 
 use super::core::{CoreConfig, GcsCore};
 use super::ingress::RxBudget;
@@ -108,6 +109,7 @@ impl GcsServer {
     /// One poll at vehicle time `now_us`: read every socket up to the ingress budget, handle
     /// each frame, then send the replies and the telemetry that is due.
     pub fn poll(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
+        let t0 = Instant::now();
         self.core.begin(vehicle);
         let core = &mut self.core;
         for (i, link) in self.links.iter_mut().enumerate() {
@@ -121,6 +123,7 @@ impl GcsServer {
         }
         self.core.finish(now_us, vehicle);
         self.flush();
+        self.core.note_poll_time(t0.elapsed());
     }
 
     /// Send everything queued in the core's outbox (framed and signed by the core).
@@ -177,5 +180,21 @@ impl GcsServer {
     /// Transmit counters of a link.
     pub fn tx_stats(&self, link: LinkId) -> Option<TxStats> {
         self.links.get(link).map(UdpLink::stats)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sitl_links_bind_loopback_by_default() {
+        for i in [0, 7, 99] {
+            let c = LinkConfig::px4_sitl(i);
+            for ep in [c.gcs, c.api].into_iter().flatten() {
+                assert!(ep.bind.ip().is_loopback(), "{ep:?}");
+                assert!(ep.remote.ip().is_loopback(), "{ep:?}");
+            }
+        }
     }
 }

@@ -177,3 +177,67 @@ impl UdpLink {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    #[test]
+    fn a_poll_reads_at_most_its_budget_and_reports_what_is_left() {
+        // Ports of this helper's test instance 49 (127.0.0.1 only).
+        let ep = UdpEndpoint {
+            bind: "127.0.0.1:18619".parse().unwrap(),
+            remote: "127.0.0.1:14499".parse().unwrap(),
+        };
+        let mut link = UdpLink::bind(ep).unwrap();
+        let tx = UdpSocket::bind("127.0.0.1:14589").unwrap();
+        // 150 tiny datagrams fit the default socket buffer (~256 do).
+        for i in 0..150u16 {
+            tx.send_to(&i.to_le_bytes(), ep.bind).unwrap();
+        }
+        let budget = RxBudget {
+            max_datagrams: 100,
+            max_time: Duration::from_secs(1),
+        };
+        let mut n = 0;
+        assert!(link.receive(0, budget, |_| {
+            n += 1;
+            false
+        }));
+        assert_eq!(
+            n, 100,
+            "stops at the datagram budget, the rest stays queued"
+        );
+        let mut rest = 0;
+        let all = RxBudget {
+            max_datagrams: 1000,
+            ..budget
+        };
+        assert!(!link.receive(0, all, |_| {
+            rest += 1;
+            true
+        }));
+        assert_eq!(rest, 50, "nothing was lost by deferring");
+        assert_eq!(
+            link.peers(),
+            vec![tx.local_addr().unwrap()],
+            "admitted sender learned"
+        );
+        // The time budget: a handler that takes 2 ms per datagram gets one datagram in 1 ms.
+        for i in 0..5u16 {
+            tx.send_to(&i.to_le_bytes(), ep.bind).unwrap();
+        }
+        let slow = RxBudget {
+            max_datagrams: 1000,
+            max_time: Duration::from_millis(1),
+        };
+        let mut got = 0;
+        assert!(link.receive(0, slow, |_| {
+            got += 1;
+            std::thread::sleep(Duration::from_millis(2));
+            false
+        }));
+        assert_eq!(got, 1);
+    }
+}
