@@ -15,6 +15,7 @@
 use crate::allocation::{Allocation, Allocator, AllocatorConfig, OPPOSITE, StuckServo};
 use crate::commander::{
     Commander, CommanderConfig, Context, Event, FailsafeAction, FlightMode, Refusal, Request,
+    descend,
 };
 use crate::control::{SmcConfig, SmcController, SmcStatus};
 use crate::estimator::{Estimator, EstimatorConfig};
@@ -101,6 +102,7 @@ pub struct Vehicle {
     detector: ActuatorFailureDetector,
     authority: AuthorityMonitor,
     imu_loss: ImuLoss,
+    blind_touchdown: descend::BlindTouchdown,
     health: HealthStatus,
     /// The rotor the operator marked failed (CA_FAILED_MASK), restored at each arming.
     configured_failed_rotor: Option<usize>,
@@ -142,6 +144,7 @@ impl Vehicle {
             detector: ActuatorFailureDetector::new(),
             authority: AuthorityMonitor::new(),
             imu_loss: ImuLoss::new(),
+            blind_touchdown: descend::BlindTouchdown::new(),
             health: HealthStatus::default(),
             configured_failed_rotor: None,
             last_dt_s: 0.004,
@@ -300,6 +303,11 @@ impl Vehicle {
     /// frames come at the control period, so their time is counted in last-tick periods.
     pub fn sensor_dropout(&mut self) {
         self.counters.sensor_dropouts += 1;
+        // The vehicle clock goes on (telemetry stamps, timeouts seen by the ground).
+        self.status.time_us = self
+            .status
+            .time_us
+            .saturating_add((self.last_dt_s * 1e6).round() as u64);
         let est = self.status.estimate;
         let height_m = self.guidance.ground_z_ned() - est.p_ned.z;
         let action = self.imu_loss.on_dropout(
@@ -415,13 +423,23 @@ impl Vehicle {
 
         // estimator
         let estimate = self.estimator.update(inputs);
-        let landed = self.land.update(
-            &self.cfg.land,
-            now_us,
-            &estimate,
-            armed,
-            self.guidance.ground_z_ned(),
-        );
+        // Without a position the landing is flown on height alone (PX4's Descend).
+        let flown = if armed && !estimate.position_valid {
+            descend::altitude_only(&estimate, &reference)
+        } else {
+            estimate
+        };
+        let ground_z = self.guidance.ground_z_ned();
+        let mut landed = self
+            .land
+            .update(&self.cfg.land, now_us, &flown, armed, ground_z);
+        if armed && !estimate.position_valid {
+            landed |= self
+                .blind_touchdown
+                .update(now_us, &reference, ground_z, &estimate);
+        } else {
+            self.blind_touchdown.reset();
+        }
 
         // health: last tick's outputs against this tick's actuator feedback
         if armed
@@ -440,7 +458,7 @@ impl Vehicle {
 
         // controller, allocation, outputs
         let (wrench, smc, allocation, outputs) = if armed {
-            let (wrench, smc) = self.controller.update(&reference, &estimate, dt_s);
+            let (wrench, smc) = self.controller.update(&reference, &flown, dt_s);
             let measured = inputs.actuators.map(|a| a.shaft_rad);
             let allocation = self.allocator.allocate(&wrench, measured.as_ref(), dt_s);
             self.controller.note_allocation(&allocation.feedback());

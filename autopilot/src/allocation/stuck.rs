@@ -30,7 +30,10 @@
 //! shaft through 180° (0.6 s at 300°/s) while the rotors that must take over (5 and 6 for a
 //! failed 2 or 4) swing 90° into place. Measured in the closed loop, that flip-and-chase is a
 //! ±25° limit cycle or worse. Held, the partner can only lift (f ≥ 0) until the others are in
-//! place.
+//! place, for a fixed time: in the closed loop (tests/health_faults.rs, rotor 2 failing at
+//! 1.25 m/s) any hold from 0.7 s to 1.5 s gives the same recovery (8.6° worst), while releasing
+//! at 0.5 s lets it go in the middle of the deceleration and it flips after all (79°); holding
+//! it for good would take away the x force it gives when tilted. 1 s it is.
 
 use super::allocator::{Allocator, wrench6};
 use super::{Allocation, saturation};

@@ -11,11 +11,13 @@
 //!   `main << 16 | sub << 24` ([`FlightMode::px4_custom_mode`]);
 //! - *failsafe*: a forced mode change on offboard setpoint loss (`COM_OF_LOSS_T`, then
 //!   `COM_OBL_ACT`), GCS link loss (`COM_DL_LOSS_T`, then `NAV_DLL_ACT`), an invalid estimate
-//!   (land if attitude survives, otherwise disarm), or plant link loss (disarm);
+//!   (land if attitude survives, otherwise disarm: a landing without a position is flown as
+//!   PX4's Descend, [`descend`]), or plant link loss (disarm);
 //! - *actuator failure* (found by [`crate::health`]): a critical event, then Hold (the
 //!   reconfigured allocation keeps the attitude and the position), or Land when the
 //!   remaining authority is not enough; PX4's `COM_ACT_FAIL_ACT` offers the same choices.
 
+pub mod descend;
 mod modes;
 
 pub use modes::{FailsafeAction, FlightMode};
