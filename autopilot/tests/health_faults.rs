@@ -64,12 +64,14 @@ struct Outcome {
 
 /// Fly `seconds` with the reference `r(t)` streamed as pose setpoints (as a ground station
 /// does; after a failsafe the commander ignores them), judging the truth against the
-/// commander's own reference in Hold and against `r` otherwise. `inject` runs once at `at_s`.
-fn fly(
+/// commander's own reference in Hold and against `r` otherwise. `inject` runs once at `at_s`,
+/// `each` before every tick.
+fn fly_with(
     rig: &mut Rig,
     seconds: f64,
     at_s: f64,
     inject: &mut dyn FnMut(&mut Rig),
+    each: &mut dyn FnMut(&mut Rig),
     r: &dyn Fn(f64) -> PoseReference,
 ) -> Outcome {
     let t0 = rig.now_us();
@@ -86,6 +88,7 @@ fn fly(
         }
         let now = rig.now_us();
         rig.vehicle.set_pose_target(now, r(t));
+        each(rig);
         tick(rig);
         // What the vehicle flies is the commander's reference (the streamed one, or the Hold
         // point after a failsafe): judge the truth against it.
@@ -109,6 +112,17 @@ fn fly(
         }
     }
     out
+}
+
+/// [`fly_with`] without a per-tick hook.
+fn fly(
+    rig: &mut Rig,
+    seconds: f64,
+    at_s: f64,
+    inject: &mut dyn FnMut(&mut Rig),
+    r: &dyn Fn(f64) -> PoseReference,
+) -> Outcome {
+    fly_with(rig, seconds, at_s, inject, &mut |_| {}, r)
 }
 
 fn hold(p: Vector3<f64>) -> impl Fn(f64) -> PoseReference {
@@ -279,11 +293,24 @@ fn a_second_rotor_failure_lands() {
     assert!(touchdown_s.expect("landed") < 4.0 + 4.0);
 }
 
+/// What the allocation does about a stuck servo.
+#[derive(Clone, Copy, PartialEq)]
+enum StuckStrategy {
+    /// Its rotor along the fixed direction (the default reaction).
+    FixedDirection,
+    /// Its rotor stopped, as if failed (the simple alternative).
+    StopRotor,
+    /// Nothing: detection off, the allocator projects onto the measured shaft as always.
+    Undetected,
+}
+
 /// Pitch to 30° and back in 2 s each (rotors 2 and 4 tilt with the pitch), servo 2 stuck at
 /// level before it starts. Returns the outcome and the vehicle's health at the end.
-fn pitch_with_stuck_servo(detect: bool) -> (Outcome, autopilot::health::HealthStatus, bool) {
+fn pitch_with_stuck_servo(
+    strategy: StuckStrategy,
+) -> (Outcome, autopilot::health::HealthStatus, bool, f64) {
     let (mut rig, hover) = hovering(41);
-    if !detect {
+    if strategy == StuckStrategy::Undetected {
         let mut cfg = *rig.vehicle.config();
         cfg.health.detector.enabled = false;
         rig.vehicle.set_config(cfg);
@@ -300,28 +327,51 @@ fn pitch_with_stuck_servo(detect: bool) -> (Outcome, autopilot::health::HealthSt
         r.omega_frd = Vector3::new(0.0, a * ds / 2.0, 0.0);
         r
     };
-    let o = fly(
+    let mut stopped = false;
+    let o = fly_with(
         &mut rig,
         8.0,
         0.5,
         &mut |r: &mut Rig| r.sim.apply_fault(FaultChange::Servo(Some(1), true)),
+        &mut |r: &mut Rig| {
+            if strategy == StuckStrategy::StopRotor
+                && !stopped
+                && r.vehicle.health().first_fault.is_some()
+            {
+                stopped = r.vehicle.set_failed_rotor(Some(1));
+            }
+        },
         &pitch,
     );
     let h = *rig.vehicle.health();
-    (o, h, rig.vehicle.armed())
+    // The busiest rotor's thrust in the final hover: the margin left for control.
+    let busiest = rig
+        .vehicle
+        .status()
+        .outputs
+        .thrust_n
+        .iter()
+        .fold(0.0f64, |a, &b| a.max(b));
+    (o, h, rig.vehicle.armed(), busiest)
 }
 
 #[test]
 fn a_stuck_servo_is_found_when_it_is_asked_to_tilt_and_flown_around() {
-    let (o, h, armed) = pitch_with_stuck_servo(true);
-    let (blind, _, _) = pitch_with_stuck_servo(false);
+    let (o, h, armed, f_fixed) = pitch_with_stuck_servo(StuckStrategy::FixedDirection);
+    let (stop, _, _, f_stop) = pitch_with_stuck_servo(StuckStrategy::StopRotor);
+    let (blind, _, _, _) = pitch_with_stuck_servo(StuckStrategy::Undetected);
     println!(
         "servo 2 stuck, pitch to 30°: detected {:.0} ms after the fault (the pitch starts \
-         500 ms after it), attitude max {:.2}°, position max {:.1} mm; undetected (FD_ACT_EN 0): \
-         attitude max {:.2}°, position max {:.1} mm",
+         500 ms after it); fixed direction: attitude max {:.2}°, position max {:.1} mm, busiest \
+         rotor in hover {:.1} N; rotor stopped instead: {:.2}°, {:.1} mm, {:.1} N; undetected \
+         (FD_ACT_EN 0, flying the pitch on): {:.2}°, {:.1} mm",
         o.detect_ms.unwrap_or(f64::NAN),
         o.att_max_deg,
         o.pos_max_m * 1e3,
+        f_fixed,
+        stop.att_max_deg,
+        stop.pos_max_m * 1e3,
+        f_stop,
         blind.att_max_deg,
         blind.pos_max_m * 1e3
     );
@@ -336,6 +386,8 @@ fn a_stuck_servo_is_found_when_it_is_asked_to_tilt_and_flown_around() {
     assert!(armed && !h.authority_insufficient);
     assert!(o.att_max_deg < 5.0 && o.pos_max_m < 0.1, "{o:?}");
     assert!(o.pos_end_m < 0.01 && o.att_end_deg < 0.5, "{o:?}");
+    // Why keep the rotor: the others carry less (a sixth of the weight stays on it).
+    assert!(f_fixed < f_stop - 3.0, "{f_fixed} N vs {f_stop} N");
 }
 
 #[test]

@@ -173,3 +173,109 @@ impl Allocator {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::allocation::AllocatorConfig;
+    use crate::model::VehicleModel;
+    use nalgebra::Vector3;
+
+    fn hover(m: &VehicleModel) -> Wrench {
+        Wrench {
+            force_frd: Vector3::new(0.0, 0.0, -m.weight_n()),
+            torque_frd: Vector3::zeros(),
+        }
+    }
+
+    /// Run the allocator with the shafts where it commands them (ideal servos) until settled.
+    fn settle(a: &mut Allocator, w: &Wrench, stuck: Option<(usize, f64)>) -> Allocation {
+        let mut shafts = [0.0; ROTORS];
+        let mut out = a.allocate(w, Some(&shafts), 0.004);
+        for _ in 0..500 {
+            shafts = out.shaft_rad;
+            if let Some((i, d)) = stuck {
+                shafts[i] = d;
+            }
+            out = a.allocate(w, Some(&shafts), 0.004);
+        }
+        out
+    }
+
+    #[test]
+    fn a_stuck_rotor_keeps_lifting_along_its_shaft_and_the_wrench_is_met() {
+        let m = VehicleModel::default();
+        let w = hover(&m);
+        for (rotor, delta) in [(1usize, 0.0), (0, 0.3), (4, 0.2)] {
+            let mut a = Allocator::new(m, AllocatorConfig::default());
+            assert!(a.set_stuck_servo(Some(StuckServo {
+                rotor,
+                shaft_rad: delta
+            })));
+            let out = settle(&mut a, &w, Some((rotor, delta)));
+            let err =
+                (out.achieved.force_frd - w.force_frd).norm() + out.achieved.torque_frd.norm();
+            assert!(err < 1e-3, "rotor {rotor} at {delta}: wrench error {err}");
+            assert_eq!(
+                out.shaft_rad[rotor], delta,
+                "the stuck shaft is told to stay"
+            );
+            // Along its shaft the rotor still does its part when that helps (up, for 1-4).
+            if rotor < 4 {
+                assert!(out.thrust_n[rotor] > 8.0, "{:?}", out.thrust_n);
+            }
+            assert!(out.saturation & saturation::ROTOR_FAILED != 0);
+        }
+    }
+
+    #[test]
+    fn a_useless_direction_gives_the_failed_rotor_allocation() {
+        let m = VehicleModel::default();
+        let w = hover(&m);
+        // Rotor 1's shaft stuck upside down: thrust there only pushes the vehicle down.
+        let mut a = Allocator::new(m, AllocatorConfig::default());
+        assert!(a.set_stuck_servo(Some(StuckServo {
+            rotor: 0,
+            shaft_rad: std::f64::consts::PI
+        })));
+        let stuck = settle(&mut a, &w, Some((0, std::f64::consts::PI)));
+        let mut f = Allocator::new(m, AllocatorConfig::default());
+        f.set_failed_rotor(Some(0));
+        let failed = settle(&mut f, &w, None);
+        assert_eq!(stuck.thrust_n[0], 0.0);
+        for i in 1..ROTORS {
+            assert!(
+                (stuck.thrust_n[i] - failed.thrust_n[i]).abs() < 1e-6,
+                "rotor {i}"
+            );
+        }
+    }
+
+    #[test]
+    fn refusals_and_the_timed_direction_hold() {
+        let m = VehicleModel::default();
+        let mut a = Allocator::new(m, AllocatorConfig::default());
+        let s = |rotor, shaft_rad| Some(StuckServo { rotor, shaft_rad });
+        assert!(!a.set_stuck_servo(s(6, 0.0)));
+        assert!(!a.set_stuck_servo(s(1, f64::NAN)));
+        assert!(a.set_failed_rotor(Some(2)));
+        assert!(!a.set_stuck_servo(s(1, 0.0)), "two faults");
+        assert!(
+            a.set_stuck_servo(s(2, 0.0)),
+            "on the failed rotor: nothing to do"
+        );
+        assert_eq!(a.stuck_servo(), None);
+        // The failed rotor's partner held for 0.1 s: its shaft stays, then it is free again.
+        assert!(a.hold_direction(0, 0.1));
+        let w = hover(&m);
+        let shafts = [0.2, 0.0, 0.0, 0.0, 0.0, 0.0];
+        for _ in 0..24 {
+            let out = a.allocate(&w, Some(&shafts), 0.004);
+            assert_eq!(out.shaft_rad[0], 0.2);
+            assert_eq!(out.thrust_n[2], 0.0);
+        }
+        a.allocate(&w, Some(&shafts), 0.004);
+        assert_eq!(a.direction_hold(), None);
+        assert!(!a.hold_direction(2, 1.0), "the failed rotor cannot be held");
+    }
+}
