@@ -222,8 +222,11 @@ def test_imu_dropout_descends_blind_and_disarms(flight):
     samples = w.window(t_off)
     top = min(p[2] for _, p, _ in samples)
     i_td = next(i for i, (_, p, _) in enumerate(samples) if p[2] > rest_z - 0.02)
-    (t0, p_a, _), (t1, p_b, q_td) = samples[i_td - 1], samples[i_td]
-    v_down = (p_b[2] - p_a[2]) / (t1 - t0)
+    t1, p_b, q_td = samples[i_td]
+    # Fastest descent over the last 0.2 s before contact (50 Hz truth straddles the contact).
+    before = [(t, p[2]) for t, p, _ in samples[: i_td + 1] if t >= t1 - 0.2]
+    v_down = max((z1 - z0) / (tb - ta) for (ta, z0), (tb, z1) in zip(before, before[1:])
+                 if tb > ta)
     h_td = math.hypot(p_b[0] - p0[0], p_b[1] - p0[1])
     tilt_td = _tilt_deg(q_td)
     h_rest, _ = _dev(samples[-1:], p0)
