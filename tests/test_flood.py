@@ -24,9 +24,12 @@ What must hold, measured on the vehicle's own reports and the simulator's ground
   loop thread spent waiting on the run queue (schedstat) can delay at most
   1 / (period − CPU per tick) ticks past their deadline. On an idle 2-core machine the wait
   and the bound are ~0; on a machine shared with compilers the scheduler takes the CPU away
-  and no ingress budget can prevent that. The flooder runs at nice 19: a real attacker's CPU
-  is not the vehicle's (the kernel's loopback delivery into the vehicle's sockets is still
-  paid on this machine);
+  and no ingress budget can prevent that. A real attacker's CPU is not the vehicle's: the
+  flooder and the autopilot are pinned to different CPUs (AIRBALL_FLOOD_PIN=0: not pinned,
+  flooder at nice 19). Pinning matters beyond fairness: the kernel delivers a loopback datagram
+  in the sender's context, and that softirq time, charged to no task, lengthened the
+  autopilot's ticks when both shared a CPU (measured: tens of misses without any extra
+  run-queue wait), as a NIC's receive interrupts would on a core shared with the control loop;
 - HEARTBEATs keep coming at 1 Hz during and after the flood;
 - everything recovers: a PARAM_SET is echoed, a command is acknowledged, OFFBOARD is accepted
   and flown.
@@ -61,7 +64,7 @@ FLOODER = Path(__file__).resolve().parent / "harness" / "flood.py"
 
 def _track(v, truth, health, seconds):
     """Sample ground truth and the vehicle's messages for `seconds` of wall time (real time:
-    speed factor 1). Returns ([(t, n, e, d)], [heartbeat wall times])."""
+    speed factor 1). Returns ([(t, n, e, d)], [vehicle time of each HEARTBEAT [s]])."""
     track, beats = [], []
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -69,7 +72,7 @@ def _track(v, truth, health, seconds):
         if m is not None:
             health.note(m)
             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
-                beats.append(time.monotonic())
+                beats.append(v.sim_time_s())
         if truth.pump() and truth.odometry is not None:
             o = truth.odometry
             if not track or o.time_usec > track[-1][0]:
@@ -142,9 +145,10 @@ def test_flood_while_hovering_real_time(stack_factory):
             stdout=subprocess.PIPE, text=True)
         assert json.loads(flooder.stdout.readline()).get("ready"), "flooder did not start"
         drops0 = sg.udp_sockets([stack.ports.gcs_local, stack.ports.api_local])
-        t_flood = time.monotonic()
         s2 = _sched(pid)
+        sim0 = v.sim_time_s()
         flood_track, beats = _track(v, truth, health, FLOOD_S)
+        sim_span = v.sim_time_s() - sim0
         s3 = _sched(pid)
         out, _ = flooder.communicate(timeout=30)
         flooder = None
@@ -158,7 +162,6 @@ def test_flood_while_hovering_real_time(stack_factory):
         total_rate = sum(result["rate_per_port"])
         drops = {p: sum(d for _, d in drops1[p]) - sum(d for _, d in drops0[p]) for p in drops1}
         flood_dev = _max_dev(flood_track, ref)
-        in_flood = [b for b in beats if b <= t_flood + FLOOD_S]
         print(f"\nflood: {result['sent']} datagrams in {result['elapsed_s']:.2f} s = "
               f"{[round(r) for r in result['rate_per_port']]}/s per port "
               f"({total_rate:.0f}/s total), send errors {result['errors']}")
@@ -176,7 +179,7 @@ def test_flood_while_hovering_real_time(stack_factory):
               f"shed {health.get('RX_SHED')}; kernel drops {drops[stack.ports.api_local]}")
         print(f"flight: max deviation from the hover {1000 * ref_dev:.1f} mm undisturbed, "
               f"{1000 * flood_dev:.1f} mm during the flood; "
-              f"{len(in_flood)} HEARTBEATs in {FLOOD_S:.0f} s of flood")
+              f"{len(beats)} HEARTBEATs in {sim_span:.1f} s (vehicle time) of flood")
 
         assert stack.autopilot.alive() and stack.sim.alive()
         assert total_rate >= MIN_TOTAL_RATE, f"flood only {total_rate:.0f} datagrams/s"
@@ -195,7 +198,9 @@ def test_flood_while_hovering_real_time(stack_factory):
               f"CPU per tick {1000 * cpu_per_tick:.3f} ms")
         assert miss2 - miss1 <= allowed, \
             f"{miss2 - miss1} deadline misses in the flood, bound {allowed}"
-        assert len(in_flood) >= FLOOD_S - 2, f"{len(in_flood)} HEARTBEATs in {FLOOD_S} s"
+        # 1 Hz of vehicle time: at least span − 1 in any window (the two ends).
+        assert len(beats) >= math.floor(sim_span) - 1, \
+            f"{len(beats)} HEARTBEATs in {sim_span:.1f} s of flood"
         assert health.get("RX_DGRAM") + ghealth.get("RX_DGRAM") > 0.5 * sum(result["sent"]) \
             or sum(drops.values()) > 0, "the flood did not reach the vehicle"
 

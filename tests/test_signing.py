@@ -285,3 +285,27 @@ def test_sysid_enforce_and_mygcs(stack, vehicle):
         assert _probe(vehicle, timeout=3) is not None
     finally:
         foreign.close()
+
+
+def test_setup_link_flag(stack_factory):
+    """`--signing-setup-link none` leaves no link that may provision a key; a bad value is a
+    start-up error, not a silent default."""
+    from harness import processes
+    import subprocess
+    exe = processes.bin_dir() / "airball-autopilot"
+    bad = subprocess.run([str(exe), "--signing-setup-link", "usb"], capture_output=True,
+                         text=True, timeout=20)
+    assert bad.returncode == 2 and "expected gcs, api, any or none" in bad.stderr
+
+    stack = stack_factory(speed_factor="5", ap_args=["--signing-setup-link", "none"]).start()
+    v = Vehicle(stack.ports.api_remote)
+    try:
+        v.wait_heartbeat(timeout=30)
+        health = sg.Health(v)
+        sg.send_setup_signing(v, KEY)
+        assert health.wait("SG_SETUP", lambda n: n >= 1) == 1
+        hb = _signed_heartbeat(v, timeout=3)
+        assert hb is None, "signing was set up although no link is trusted"
+        assert _probe(v, timeout=3) is not None
+    finally:
+        v.close()

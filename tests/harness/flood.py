@@ -60,9 +60,6 @@ def frames(target_system: int, n: int = 2000, seed: int = 1):
 
 
 def main():
-    # Lowest CPU priority: a real attacker's CPU is not the vehicle's. What the flood costs this
-    # machine's kernel (loopback delivery into the vehicle's sockets) is paid all the same.
-    os.nice(19)
     ap = argparse.ArgumentParser()
     ap.add_argument("--ports", required=True)
     ap.add_argument("--rate", type=float, default=50_000.0, help="datagrams/s per port")
@@ -70,8 +67,13 @@ def main():
     ap.add_argument("--target", type=int, default=1, help="vehicle system id")
     ap.add_argument("--cpu", type=int, default=None, help="pin the flooder to this CPU")
     a = ap.parse_args()
+    # A real attacker's CPU is not the vehicle's: either on a CPU of its own (the kernel's
+    # loopback delivery, done in the sender's context, lands there too), or at the lowest
+    # priority when it has to share.
     if a.cpu is not None:
         os.sched_setaffinity(0, {a.cpu})
+    else:
+        os.nice(19)
     ports = [int(p) for p in a.ports.split(",")]
     dests = [("127.0.0.1", p) for p in ports]
     socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in ports]

@@ -1,7 +1,8 @@
 //! The protocol core: pure, synchronous MAVLink logic for all links, driven by the vehicle
 //! loop's clock. No sockets: datagrams in, an [`Outbox`] (or signed frames, [`GcsCore::drain_frames`])
 //! out. [`super::GcsServer`] wraps it with UDP; tests drive it directly with a fake clock and
-//! [`super::FakeVehicle`]. Admission (signing, system-id enforcement) is in [`super::ingress`].
+//! [`super::FakeVehicle`]. The ingress path ([`GcsCore::receive_datagram`]) and admission
+//! (signing, system-id enforcement) are in [`super::ingress`].
 
 use std::collections::VecDeque;
 
@@ -16,7 +17,7 @@ use super::setpoint::{
 use super::streams::{IntervalError, LinkKind, StreamTable};
 use super::telemetry::{self, TelemetryContext};
 use super::vehicle::{Px4Mode, Severity, SystemStatus, VehicleApi, VehicleSnapshot};
-use super::wire::{FrameError, Reader, RxFrame, parse_frames};
+use super::wire::{FrameError, Reader, RxFrame};
 use crate::link::geo::GeoPoint;
 use crate::mission::{MissionConfig, MissionItem, MissionProtocol, MissionType};
 use crate::params::{ParamPersistence, ParamProtocol, ParamStore, ParamStreamConfig, param_name};
@@ -256,53 +257,6 @@ impl GcsCore {
     pub(super) fn bad_enum(&mut self, link: LinkId) {
         if let Some(l) = self.links.get_mut(link) {
             l.rx.bad_enum += 1;
-        }
-    }
-
-    /// Handle one received datagram from `link`: every frame in it is parsed, checked (CRC,
-    /// signing policy) and dispatched; errors and refusals are counted. Returns whether any frame
-    /// was admitted (which is what makes a UDP sender a known peer, so a refused sender gets no
-    /// telemetry). This is the whole ingress path of a link: the socket layer only moves bytes,
-    /// and the fuzz targets drive this function.
-    pub fn receive_datagram(
-        &mut self,
-        now_us: u64,
-        link: LinkId,
-        dgram: &[u8],
-        vehicle: &mut dyn VehicleApi,
-    ) -> bool {
-        let Some(l) = self.links.get_mut(link) else {
-            return false;
-        };
-        l.rx.datagrams += 1;
-        let mut any = false;
-        let mut dispatched = 0usize;
-        parse_frames(dgram, |r| match r {
-            // Without a key a signature cannot be checked: dropped as before signing existed.
-            Ok(p) if p.trailer.is_some() && !self.guard.is_active() => {
-                self.frame_error(link, FrameError::Signed);
-            }
-            Ok(p) => {
-                if dispatched >= self.cfg.max_frames_per_datagram {
-                    self.links[link].rx.frames += 1;
-                    self.links[link].rx.shed += 1;
-                    return;
-                }
-                dispatched += 1;
-                if self.admit(now_us, link, &p) {
-                    any = true;
-                    self.handle_frame(now_us, link, &p.frame, vehicle);
-                }
-            }
-            Err(e) => self.frame_error(link, e),
-        });
-        any
-    }
-
-    /// The socket layer stopped reading `link` at its budget with datagrams still waiting.
-    pub fn note_deferred(&mut self, link: LinkId) {
-        if let Some(l) = self.links.get_mut(link) {
-            l.rx.deferred_polls += 1;
         }
     }
 

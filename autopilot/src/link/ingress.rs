@@ -1,5 +1,6 @@
-//! Admission of received frames, between parsing and dispatch in [`GcsCore::receive_datagram`]:
-//! the MAVLink 2 signing policy, SETUP_SIGNING, system-id enforcement and the receive counters.
+//! The ingress path of every link, [`GcsCore::receive_datagram`] (parse, admit, dispatch), and
+//! what admits a frame between parsing and dispatch: the MAVLink 2 signing policy,
+//! SETUP_SIGNING, system-id enforcement, the per-datagram frame cap, and the receive counters.
 //!
 //! Signing policy (mavlink_compat.md §13; PX4 `mavlink_sign_control.cpp`, ArduPilot
 //! `GCS_Signing.cpp`, pymavlink `allow_unsigned_callback`):
@@ -37,8 +38,8 @@ use super::outbox::{Dest, LinkId};
 use super::signing::{KEY_LEN, KeyChange, Signing, Verdict};
 use super::signing_store::{SigningFileError, SigningStore, StoredSigning};
 use super::streams::LinkKind;
-use super::vehicle::Severity;
-use super::wire::{ParsedFrame, Reader, RxFrame};
+use super::vehicle::{Severity, VehicleApi};
+use super::wire::{FrameError, ParsedFrame, Reader, RxFrame, parse_frames};
 use crate::params::ParamStore;
 
 /// Receive-side counters of one link. Each parse result of a datagram lands in exactly one of
@@ -252,6 +253,53 @@ fn int_param(params: &ParamStore, index: Option<usize>) -> Option<i32> {
 }
 
 impl GcsCore {
+    /// Handle one received datagram from `link`: every frame in it is parsed, checked (CRC,
+    /// signing policy) and dispatched; errors and refusals are counted. Returns whether any frame
+    /// was admitted (which is what makes a UDP sender a known peer, so a refused sender gets no
+    /// telemetry). This is the whole ingress path of a link: the socket layer only moves bytes,
+    /// and the fuzz targets drive this function.
+    pub fn receive_datagram(
+        &mut self,
+        now_us: u64,
+        link: LinkId,
+        dgram: &[u8],
+        vehicle: &mut dyn VehicleApi,
+    ) -> bool {
+        let Some(l) = self.links.get_mut(link) else {
+            return false;
+        };
+        l.rx.datagrams += 1;
+        let mut any = false;
+        let mut dispatched = 0usize;
+        parse_frames(dgram, |r| match r {
+            // Without a key a signature cannot be checked: dropped as before signing existed.
+            Ok(p) if p.trailer.is_some() && !self.guard.is_active() => {
+                self.frame_error(link, FrameError::Signed);
+            }
+            Ok(p) => {
+                if dispatched >= self.cfg.max_frames_per_datagram {
+                    self.links[link].rx.frames += 1;
+                    self.links[link].rx.shed += 1;
+                    return;
+                }
+                dispatched += 1;
+                if self.admit(now_us, link, &p) {
+                    any = true;
+                    self.handle_frame(now_us, link, &p.frame, vehicle);
+                }
+            }
+            Err(e) => self.frame_error(link, e),
+        });
+        any
+    }
+
+    /// The socket layer stopped reading `link` at its budget with datagrams still waiting.
+    pub fn note_deferred(&mut self, link: LinkId) {
+        if let Some(l) = self.links.get_mut(link) {
+            l.rx.deferred_polls += 1;
+        }
+    }
+
     /// Start from stored signing state, saving through `store` from now on. Call before the
     /// first poll; the wall clock of the first poll then lifts the timestamp if it is ahead.
     pub fn install_signing(&mut self, store: SigningStore, stored: StoredSigning) {

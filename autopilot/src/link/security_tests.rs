@@ -484,3 +484,43 @@ fn a_pymavlink_signed_command_is_verified_and_obeyed() {
     assert_eq!(acks(&sent), 1);
     assert_eq!(r.rx(GCS).signed_ok, 1);
 }
+
+/// Signing cost per frame (run with `--ignored --nocapture`; a measurement, not a check).
+#[test]
+#[ignore]
+fn signing_cost_per_frame() {
+    let key = SecretKey::new(KEY).unwrap();
+    let p = arm();
+    let n = 200_000u32;
+    let mut buf = Vec::with_capacity(300);
+    let t = std::time::Instant::now();
+    for i in 0..n {
+        encode_v2(&mut buf, i as u8, 1, 1, &p);
+    }
+    let plain = t.elapsed().as_nanos() as f64 / f64::from(n);
+    let t = std::time::Instant::now();
+    for i in 0..n {
+        encode_v2_signed(&mut buf, i as u8, 1, 1, &p, &key, 0, u64::from(i));
+    }
+    let signed = t.elapsed().as_nanos() as f64 / f64::from(n);
+    let mut s = Signing::with_key(Some(key), 0);
+    let frames: Vec<Vec<u8>> = (0..n)
+        .map(|i| {
+            let mut b = Vec::new();
+            encode_v2_signed(&mut b, 0, 255, 190, &p, &key, 0, u64::from(i) + 1);
+            b
+        })
+        .collect();
+    let t = std::time::Instant::now();
+    for f in &frames {
+        parse_frames(f, |r| {
+            let p = r.unwrap();
+            let v = s.verify(255, 190, p.signed_bytes, &p.trailer.unwrap());
+            assert_eq!(v, Verdict::Valid);
+        });
+    }
+    let verify = t.elapsed().as_nanos() as f64 / f64::from(n);
+    println!(
+        "COMMAND_LONG frame: encode {plain:.0} ns, encode+sign {signed:.0} ns, parse+verify {verify:.0} ns"
+    );
+}
