@@ -82,6 +82,23 @@ def _assert_kept_flying(w, ref_alt, window, mode):
         f"altitude left {ref_alt:.2f} ± {ALT_TOL_M} m: {w.alt_min:.3f}..{w.alt_max:.3f}"
 
 
+def _assert_counted(before, after, bad):
+    """Every corrupted datagram reached the API link and was counted as refused: the link's
+    loop-health report (NAMED_VALUE_INT, autopilot/src/link/egress.rs) counts datagrams
+    (RX_DGRAM), framing errors (RX_BAD: bad CRC, malformed, unknown id) and signed frames
+    dropped without a key (SG_NOKEY). Each non-empty corrupted datagram holds at least one
+    framing error (a garbage run, a bad CRC, a cut frame), so the errors cannot be fewer."""
+    d = {k: after.get(k, 0) - before.get(k, 0) for k in set(after) | set(before)}
+    n = len(bad)
+    n_frames = sum(1 for _, data in bad if data)
+    print(f"\nAPI link: {n} corrupted datagrams sent; RX_DGRAM +{d.get('RX_DGRAM', 0)}, "
+          f"RX_BAD +{d.get('RX_BAD', 0)}, SG_NOKEY +{d.get('SG_NOKEY', 0)}, "
+          f"RX_SHED +{d.get('RX_SHED', 0)}, RX_DEFER +{d.get('RX_DEFER', 0)}")
+    assert d.get("RX_DGRAM", 0) >= n_frames, f"only {d.get('RX_DGRAM')} of {n_frames} received"
+    refused = d.get("RX_BAD", 0) + d.get("SG_NOKEY", 0) + d.get("RX_SHED", 0)
+    assert refused >= n_frames, f"{refused} refusals counted for {n_frames} corrupted datagrams"
+
+
 def test_garbage_datagrams_while_hovering(stack, vehicle, truth):
     """Truncated, bad-CRC, bit-flipped, lying-length, unknown-flag, signed and random
     datagrams on both links: dropped; the hover goes on; valid commands still work."""
@@ -104,11 +121,13 @@ def test_garbage_datagrams_while_hovering(stack, vehicle, truth):
                 for p in ports:
                     sender.send(data, p)
     w = Watch(vehicle, truth)
+    before = w.health_report()
     try:
         window = w.run_for(4.0, each=burst)
         while queue:
             burst()
             w.step()
+        after = w.health_report()
         # Valid NaN-laden commands are answered and refused, never obeyed.
         assert vehicle.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, NAN, 21196) == \
             M.MAV_RESULT_DENIED, "ARM_DISARM with NaN param1 not DENIED"
@@ -120,6 +139,7 @@ def test_garbage_datagrams_while_hovering(stack, vehicle, truth):
 
     assert stack.autopilot.alive() and stack.sim.alive()
     _assert_kept_flying(w, ref_alt, window, "HOLD")
+    _assert_counted(before, after, bad)
     # The parser resynchronised: a valid request right after the flood is answered.
     vehicle.pump()
     vehicle.mav.command_long_send(sysid, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
@@ -156,7 +176,8 @@ def test_corrupted_protocol_frames_change_nothing(stack, vehicle, truth):
     hover, yaw, ref_alt = _hover_setup(v, truth)
     file_before = stack.params_file.read_bytes()
     v2, v1 = badframes.protocol_frames(ts, hover, yaw)
-    queue = badframes.corruptions(v2, v1, seed=7)
+    bad = badframes.corruptions(v2, v1, seed=7)
+    queue = list(bad)
     n_bad = len(queue)
     sender = badframes.RawSender()
     last_good = [0.0]
@@ -172,6 +193,7 @@ def test_corrupted_protocol_frames_change_nothing(stack, vehicle, truth):
 
     w = Watch(v, truth)
     max_tilt, track_tilt = _tilt_tracker(truth, badsetpoints.level_q(yaw))
+    before = w.health_report()
     try:
         w.run_for(0.5, each=good)
         assert v.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
@@ -184,8 +206,10 @@ def test_corrupted_protocol_frames_change_nothing(stack, vehicle, truth):
             w.step()
             track_tilt()
         window = (window[0], w.run_for(0.5)[1])
+        after = w.health_report()
     finally:
         sender.close()
+    _assert_counted(before, after, bad)
     left = [t for t, _, cm in w.heartbeats if cm != _custom_mode("OFFBOARD")]
     assert left, "still in OFFBOARD on corrupted setpoints only"
     dt = left[0] - last_good[0]
@@ -323,7 +347,7 @@ def test_nan_setpoints_refused_in_offboard(stack, vehicle, truth):
             f"no '{badsetpoints.TEXT[reason]}' refusal text: {_texts(w)}"
     assert max_tilt[0] <= ATT_TOL_DEG, f"attitude moved {max_tilt[0]:.2f}° on refused setpoints"
 
-    # Phase 2: only bad setpoints, the whole matrix every 0.6 s, so that one accepted entry
+    # Phase 2: only bad setpoints, the whole matrix every 0.4 s, so that one accepted entry
     # would keep OFFBOARD alive past COM_OF_LOSS_T. 1 s after the last *valid* one OFFBOARD
     # must end (announced by an immediate HEARTBEAT) into the failsafe hold (COM_OBL_RC_ACT 0
     # = Position → hold without RC), still armed, still at altitude. The send time is the
@@ -333,7 +357,7 @@ def test_nan_setpoints_refused_in_offboard(stack, vehicle, truth):
     w.heartbeats.clear()
     w.alt_min, w.alt_max = INF, -INF
     sent_at.clear()
-    w.run_for(3.0, each=paced((len(matrix) + 1) / 0.6))
+    w.run_for(3.0, each=paced((len(matrix) + 1) / 0.4))
     left = [t for t, _, cm in w.heartbeats if cm != _custom_mode("OFFBOARD")]
     assert left, "still in OFFBOARD on a stream of refused setpoints"
     dt = left[0] - last_good[0]
@@ -347,8 +371,9 @@ def test_nan_setpoints_refused_in_offboard(stack, vehicle, truth):
     assert w.alt_min >= ref_alt - ALT_TOL_M and w.alt_max <= ref_alt + ALT_TOL_M, \
         f"altitude left {ref_alt:.2f} ± {ALT_TOL_M} m: {w.alt_min:.3f}..{w.alt_max:.3f}"
     assert stack.autopilot.alive()
-    print(f"\n{len(matrix) + 1} spoiled setpoints, {k[0]} sent; offboard loss {dt:.3f} s after "
-          f"the last valid one; tilt ≤ {max_tilt[0]:.3f}°")
+    print(f"\n{len(matrix) + 1} spoiled setpoints, {k[0]} sent "
+          f"({in_window[-1] - in_window[0]} between the last valid one and the failsafe); "
+          f"offboard loss {dt:.3f} s after the last valid one; tilt ≤ {max_tilt[0]:.3f}°")
     assert vehicle.land() == M.MAV_RESULT_ACCEPTED
 
 

@@ -54,7 +54,7 @@ HAMMERED = [
 ]
 KILLS = 24
 SEED = 6_2024
-WINDOW = 12          # PARAM_SETs in flight at once (no UDP loss on loopback at this depth)
+WINDOW = 32          # PARAM_SETs in flight at once (no UDP loss on loopback at this depth)
 
 
 class Pending:

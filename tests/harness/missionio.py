@@ -45,8 +45,10 @@ def upload_with_bad(w, v, items, bad_seq, bad_item):
     m = w.exchange(lambda: v.mav.mission_count_send(ts, 1, len(items), 0),
                    lambda m: is_ack(m) or is_request(0)(m))
     while m is not None and not is_ack(m):
-        requested.append(m.seq)
-        it = bad_item if m.seq == bad_seq else items[m.seq]
-        m = w.exchange(lambda: send_item(v, it),
-                       lambda m: is_ack(m) or m.get_type() == "MISSION_REQUEST_INT")
+        seq = m.seq
+        requested.append(seq)
+        it = bad_item if seq == bad_seq else items[seq]
+        # The answer to this item is the ACK or the request for the next one; a re-request of
+        # this one (the vehicle's 250 ms retry racing our answer) is already answered.
+        m = w.exchange(lambda: send_item(v, it), lambda m: is_ack(m) or is_request(seq + 1)(m))
     return m, requested

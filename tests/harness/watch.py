@@ -40,6 +40,9 @@ class Watch:
         self.track = []           # (truth time [s], north, east, down) [m]
         self.alt_min, self.alt_max = INF, -INF
         self._chunks = {}         # STATUSTEXT id → chunks so far (MAVLink 2 long texts)
+        # Loop-health counters of this link (NAMED_VALUE_INT, autopilot/src/link/egress.rs):
+        # name → (vehicle time of the report, value).
+        self.health = {}
 
     def reset_band(self):
         """Forget the altitude band and the track (start a new measurement)."""
@@ -52,6 +55,9 @@ class Watch:
             self.heartbeats.append((self.v.sim_time_s(), gcs.armed_flag(m), m.custom_mode))
         elif t == "STATUSTEXT":
             self._statustext(m)
+        elif t == "NAMED_VALUE_INT" and m.get_srcComponent() == 1:
+            name = m.name if isinstance(m.name, str) else m.name.decode("ascii", "replace")
+            self.health[name.rstrip("\x00")] = (self.v.sim_time_s(), m.value)
         if t in self.keep:
             self.kept.append((self.v.sim_time_s(), m))
 
@@ -129,6 +135,18 @@ class Watch:
             return False
         self.run_until(got, sim_timeout_s, must=False)
         return found[0] if found else None
+
+    def health_report(self, sim_timeout_s=3.0):
+        """The loop-health counters of a report that arrives from now on: {name: value}."""
+        self.drain()
+        since = self.v.sim_time_s()
+
+        def fresh():
+            return "RX_BAD" in self.health and self.health["RX_BAD"][0] > since
+        self.run_until(fresh, sim_timeout_s)
+        # The report's messages arrive together: take the rest of them too.
+        self.step()
+        return {k: v for k, (_t, v) in self.health.items()}
 
     # -- what happened -------------------------------------------------------------------------
     def last_heartbeat(self):
