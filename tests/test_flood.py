@@ -26,10 +26,12 @@ What must hold, measured on the vehicle's own reports and the simulator's ground
   and the bound are ~0; on a machine shared with compilers the scheduler takes the CPU away
   and no ingress budget can prevent that. A real attacker's CPU is not the vehicle's: the
   flooder and the autopilot are pinned to different CPUs (AIRBALL_FLOOD_PIN=0: not pinned,
-  flooder at nice 19). Pinning matters beyond fairness: the kernel delivers a loopback datagram
-  in the sender's context, and that softirq time, charged to no task, lengthened the
-  autopilot's ticks when both shared a CPU (measured: tens of misses without any extra
-  run-queue wait), as a NIC's receive interrupts would on a core shared with the control loop;
+  flooder at nice 19). Pinning matters beyond fairness: unpinned, the autopilot missed 20–55
+  deadlines per 10 s of flood on this 2-vCPU VM although neither its CPU time nor its
+  run-queue wait grew — time lost where its own accounting does not see it (kernel work for
+  the flood done on its CPU, hypervisor steal, ~10 % here); pinned apart, the misses stayed
+  within the bound below. A real vehicle keeps network interrupts off the control loop's
+  core for the same reason;
 - HEARTBEATs keep coming at 1 Hz during and after the flood;
 - everything recovers: a PARAM_SET is echoed, a command is acknowledged, OFFBOARD is accepted
   and flown.

@@ -318,9 +318,13 @@ impl GcsCore {
         &self.guard.store
     }
 
-    /// Save the signing key and timestamp now (at shutdown).
+    /// Save the signing key and timestamp now (at shutdown). A vehicle that never had a key
+    /// writes no file.
     pub fn save_signing(&mut self) -> Result<(), SigningFileError> {
         let g = &mut self.guard;
+        if g.signing.key().is_none() && !g.store.path().is_some_and(|p| p.exists()) {
+            return Ok(());
+        }
         g.store.save(g.signing.key(), g.signing.timestamp())
     }
 

@@ -341,6 +341,8 @@ fn key_and_timestamp_persist_every_minute_and_never_go_back_across_restarts() {
     let path = path_for_params(&dir.join("params.toml"));
     let (store, load) = SigningStore::open(&path);
     let mut r = Rig::with_store(store, load.stored());
+    r.core.save_signing().unwrap();
+    assert!(!path.exists(), "no key, no file");
     r.setup(API, KEY, 0);
     let saved = |p: &std::path::Path| super::signing_store::load_file(p).unwrap();
     assert_eq!(saved(&path).key, SecretKey::new(KEY), "saved at setup");
