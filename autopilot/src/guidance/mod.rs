@@ -249,19 +249,22 @@ impl Guidance {
     /// the vehicle settles with weight on the ground and the land detector can fire.
     fn descend(&mut self, cfg: &GuidanceConfig, dt_s: f64) {
         let floor_z = self.ground_z_ned + 0.3;
-        let mut r = *self.smoother.reference();
-        let q_level = level_with_heading(&r.q_ned_frd);
-        let target = Vector3::new(self.hold_p_ned.x, self.hold_p_ned.y, r.p_ned.z);
+        let before = *self.smoother.reference();
+        let q_level = level_with_heading(&before.q_ned_frd);
+        let target = Vector3::new(self.hold_p_ned.x, self.hold_p_ned.y, before.p_ned.z);
         self.smoother
             .update(&cfg.smoother, &target, &q_level, None, dt_s);
-        r = *self.smoother.reference();
-        r.v_ned.z = if r.p_ned.z < floor_z {
+        // The smoother shapes the horizontal hold and the attitude; the vertical channel is
+        // ours. Integrate it from the height before the smoother's step, which has already
+        // moved z by the v_z set last tick (integrating from after it doubled the rate).
+        let mut r = *self.smoother.reference();
+        r.v_ned.z = if before.p_ned.z < floor_z {
             cfg.land_speed_mps
         } else {
             0.0
         };
         r.a_ned.z = 0.0;
-        r.p_ned.z = (r.p_ned.z + r.v_ned.z * dt_s).min(floor_z);
+        r.p_ned.z = (before.p_ned.z + r.v_ned.z * dt_s).min(floor_z);
         self.smoother.set(r);
     }
 }
@@ -289,3 +292,52 @@ pub fn level_with_heading(q_ned_frd: &UnitQuaternion<f64>) -> UnitQuaternion<f64
 }
 
 pub use mission_exec::MissionStatus;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn land_descends_at_the_landing_speed_and_stops_below_the_ground() {
+        let cfg = GuidanceConfig::default();
+        let mut g = Guidance::new();
+        let ground = Estimate {
+            p_ned: Vector3::new(1.0, 2.0, 0.0),
+            ..Estimate::initial()
+        };
+        g.set_ground(&ground);
+        let air = Estimate {
+            p_ned: Vector3::new(1.0, 2.0, -5.0),
+            ..Estimate::initial()
+        };
+        g.track_estimate(&air);
+        let off = OffboardInputs::default();
+        let dt = 0.004;
+        let z_at = |g: &mut Guidance, steps: u32| {
+            let mut z = 0.0;
+            for k in 0..steps {
+                let (r, _) = g.update(
+                    &cfg,
+                    u64::from(k) * 4000,
+                    FlightMode::Land,
+                    None,
+                    &air,
+                    &off,
+                    dt,
+                );
+                z = r.p_ned.z;
+            }
+            z
+        };
+        let z1 = z_at(&mut g, 250);
+        let z2 = z_at(&mut g, 250);
+        // One second apart, at steady descent: the rate is MPC_LAND_SPEED.
+        assert!(
+            ((z2 - z1) - cfg.land_speed_mps).abs() < 1e-6,
+            "{} m/s",
+            z2 - z1
+        );
+        let z_end = z_at(&mut g, 5000);
+        assert!((z_end - 0.3).abs() < 1e-9, "{z_end}");
+    }
+}
