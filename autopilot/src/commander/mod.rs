@@ -33,9 +33,11 @@ pub struct CommanderConfig {
     pub gcs_loss_timeout_us: u64,
     /// Action after GCS loss (PX4 `NAV_DLL_ACT`; default disabled as in PX4 SITL).
     pub gcs_loss_action: FailsafeAction,
-    /// Disarm this long after landing is detected [µs] (PX4 `COM_DISARM_LAND`, 2 s).
+    /// Disarm this long after landing is detected [µs] (PX4 `COM_DISARM_LAND`, 2 s);
+    /// `u64::MAX` never (a negative parameter).
     pub disarm_after_land_us: u64,
-    /// Disarm this long after arming when no take-off followed [µs] (`COM_DISARM_PRFLT`, 10 s).
+    /// Disarm this long after arming when no take-off followed [µs] (`COM_DISARM_PRFLT`, 10 s);
+    /// `u64::MAX` never (a negative parameter).
     pub disarm_preflight_us: u64,
     /// Take-off climb above the arming altitude [m] (`MIS_TAKEOFF_ALT`, 2.5 m).
     pub takeoff_alt_m: f64,

@@ -42,8 +42,13 @@ pub fn vehicle_config(store: &ParamStore) -> (VehicleConfig, Vec<&'static str>) 
         FailsafeAction::from_px4_obl_act(store.get_i32("COM_OBL_RC_ACT").unwrap_or(0));
     c.gcs_loss_timeout_us = us("COM_DL_LOSS_T", 10.0);
     c.gcs_loss_action = FailsafeAction::from_px4_dll_act(store.get_i32("NAV_DLL_ACT").unwrap_or(0));
-    c.disarm_after_land_us = us("COM_DISARM_LAND", 2.0);
-    c.disarm_preflight_us = us("COM_DISARM_PRFLT", 10.0);
+    // PX4: a negative auto-disarm delay disables it (clamping it to 0 disarmed at once).
+    let delay_us = |name: &str, fallback_s: f64| {
+        let s = store.f64_or(name, fallback_s);
+        if s < 0.0 { u64::MAX } else { (s * 1e6) as u64 }
+    };
+    c.disarm_after_land_us = delay_us("COM_DISARM_LAND", 2.0);
+    c.disarm_preflight_us = delay_us("COM_DISARM_PRFLT", 10.0);
     c.takeoff_alt_m = store.f64_or("MIS_TAKEOFF_ALT", 2.5);
     let g = &mut cfg.guidance;
     g.takeoff_alt_m = c.takeoff_alt_m;
@@ -157,5 +162,21 @@ mod tests {
         assert!((d.timeout_s - 0.25).abs() < 1e-9);
         assert!((d.motor_threshold - 0.5).abs() < 1e-6);
         assert!((d.servo_tol_rad - 10f64.to_radians()).abs() < 1e-6);
+    }
+
+    /// PX4: a negative auto-disarm delay disables it; zero disarms at once.
+    #[test]
+    fn negative_auto_disarm_delays_disable_it() {
+        use crate::params::ParamValue;
+        let mut store = ParamStore::new();
+        store
+            .set("COM_DISARM_PRFLT", ParamValue::Float(-1.0))
+            .expect("set");
+        store
+            .set("COM_DISARM_LAND", ParamValue::Float(0.0))
+            .expect("set");
+        let (cfg, _) = vehicle_config(&store);
+        assert_eq!(cfg.commander.disarm_preflight_us, u64::MAX);
+        assert_eq!(cfg.commander.disarm_after_land_us, 0);
     }
 }
