@@ -81,7 +81,13 @@ pub struct VehicleCounters {
     pub sensor_dropouts: u64,
     /// Ticks with a non-monotonic clock (ignored).
     pub clock_faults: u64,
+    /// New plant sessions: the plant link was lost, or its clock restarted.
+    pub plant_sessions: u64,
 }
+
+/// A plant clock that falls back by more than this [µs] is a restarted plant (a simulator
+/// restarted, an I/O board reset), not a late or repeated frame.
+const PLANT_RESTART_US: u64 = 100_000;
 
 /// The whole flight stack between the links and the plant.
 #[derive(Debug, Clone)]
@@ -224,9 +230,24 @@ impl Vehicle {
         true
     }
 
-    /// The plant link is lost: nothing can be controlled.
+    /// The plant link is lost: nothing can be controlled. Whatever comes back is a new plant:
+    /// see [`Vehicle::new_plant_session`].
     pub fn plant_lost(&mut self) {
+        self.new_plant_session();
+    }
+
+    /// Start over with a plant that may have nothing in common with the last one (a restarted
+    /// simulator starts its clock at zero with the vehicle at rest elsewhere): disarm, forget
+    /// the estimate and the last outputs, and take the next frame's time as the clock. Without
+    /// this, the last armed outputs were replayed to the new plant until its clock passed the
+    /// old one, and the estimate carried the old flight's velocity.
+    pub fn new_plant_session(&mut self) {
         self.commander.plant_lost();
+        self.estimator.reset();
+        self.last_tick_us = None;
+        self.status.outputs = ActuatorOutputs::default();
+        self.status.estimate = Estimate::initial();
+        self.counters.plant_sessions += 1;
     }
 
     // --- state for telemetry -----------------------------------------------------------------
@@ -382,6 +403,10 @@ impl Vehicle {
     pub fn step(&mut self, now_us: u64, inputs: &SensorInputs) -> ActuatorOutputs {
         let dt_s = match self.last_tick_us {
             Some(t) if now_us > t => (now_us - t) as f64 * 1e-6,
+            Some(t) if now_us + PLANT_RESTART_US < t => {
+                self.new_plant_session();
+                0.004
+            }
             Some(_) => {
                 self.counters.clock_faults += 1;
                 return self.status.outputs;
