@@ -22,6 +22,10 @@ mod modes;
 
 pub use modes::{FailsafeAction, FlightMode};
 
+/// A take-off target further than this from home [m] is a client error (p7 = ±1e9), refused
+/// rather than flown or floored.
+pub const MAX_TAKEOFF_ALT_M: f64 = 10_000.0;
+
 /// Commander configuration (Copy; built from parameters).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommanderConfig {
@@ -289,6 +293,9 @@ impl Commander {
             }
             Request::SetMode(mode) => self.try_mode(now_us, mode, ctx),
             Request::Takeoff { alt_above_home_m } => {
+                if alt_above_home_m.is_some_and(|a| a.abs() > MAX_TAKEOFF_ALT_M) {
+                    return Err(Refusal::Denied("Takeoff denied: altitude out of range"));
+                }
                 if !ctx.position_valid {
                     return Err(Refusal::TemporarilyRejected("Takeoff denied: no position"));
                 }

@@ -194,3 +194,30 @@ fn actuator_failure_is_critical_then_holds_or_lands() {
             .any(|e| e == Event::Critical("Rotor 1 failure detected"))
     );
 }
+
+#[test]
+fn a_takeoff_altitude_out_of_range_is_refused() {
+    let mut c = Commander::new(CommanderConfig::default());
+    let ctx = ok_ctx();
+    c.request(0, Request::Arm { force: false }, &ctx).unwrap();
+    for alt in [1e9, -1e9, MAX_TAKEOFF_ALT_M + 1.0] {
+        let r = c.request(
+            0,
+            Request::Takeoff {
+                alt_above_home_m: Some(alt),
+            },
+            &ctx,
+        );
+        assert!(matches!(r, Err(Refusal::Denied(_))), "{alt}: {r:?}");
+    }
+    assert_ne!(c.mode(), FlightMode::Takeoff);
+    c.request(
+        0,
+        Request::Takeoff {
+            alt_above_home_m: Some(3.0),
+        },
+        &ctx,
+    )
+    .unwrap();
+    assert_eq!(c.mode(), FlightMode::Takeoff);
+}

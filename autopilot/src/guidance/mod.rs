@@ -154,7 +154,9 @@ impl Guidance {
             self.rtl_phase_landing = false;
             if mode == FlightMode::Takeoff {
                 let alt = takeoff_alt_above_home_m.unwrap_or(cfg.takeoff_alt_m);
-                self.takeoff_target_z = self.ground_z_ned - alt.max(0.5);
+                // PX4 ("Already higher than takeoff altitude"): a take-off commanded in the
+                // air never descends; it climbs to the target or holds the current height.
+                self.takeoff_target_z = (self.ground_z_ned - alt.max(0.5)).min(r.p_ned.z);
                 self.hold_p_ned.z = self.takeoff_target_z;
             }
             if mode == FlightMode::Offboard {
@@ -339,5 +341,49 @@ mod tests {
         );
         let z_end = z_at(&mut g, 5000);
         assert!((z_end - 0.3).abs() < 1e-9, "{z_end}");
+    }
+
+    #[test]
+    fn a_takeoff_commanded_in_the_air_below_the_current_height_holds_it() {
+        let cfg = GuidanceConfig::default();
+        let mut g = Guidance::new();
+        g.set_ground(&Estimate::initial());
+        let air = Estimate {
+            p_ned: Vector3::new(0.0, 0.0, -2.9),
+            ..Estimate::initial()
+        };
+        g.track_estimate(&air);
+        let off = OffboardInputs::default();
+        let mut z = 0.0;
+        for k in 0..2500u64 {
+            let (r, _) = g.update(
+                &cfg,
+                k * 4000,
+                FlightMode::Takeoff,
+                Some(-1e9),
+                &air,
+                &off,
+                0.004,
+            );
+            z = r.p_ned.z;
+        }
+        assert!((z + 2.9).abs() < 1e-9, "{z}");
+        // From the ground the same command climbs to the 0.5 m floor.
+        let mut g = Guidance::new();
+        g.set_ground(&Estimate::initial());
+        g.track_estimate(&Estimate::initial());
+        for k in 0..2500u64 {
+            let (r, _) = g.update(
+                &cfg,
+                k * 4000,
+                FlightMode::Takeoff,
+                Some(-1e9),
+                &Estimate::initial(),
+                &off,
+                0.004,
+            );
+            z = r.p_ned.z;
+        }
+        assert!((z + 0.5).abs() < 1e-6, "{z}");
     }
 }
