@@ -55,8 +55,12 @@ struct Args {
     #[arg(long, value_name = "HZ", default_value_t = 50.0)]
     truth_rate: f64,
     /// Spin this long [µs] waiting for the autopilot before blocking (0: always block).
-    #[arg(long, value_name = "US", default_value_t = 200)]
+    #[arg(long, value_name = "US", default_value_t = 0)]
     spin_us: u64,
+    /// A ground station in the lockstep: HIL_SENSOR waits until the station at this UDP
+    /// address allows its sim time (`sitl::server::gate`; `airball fly` uses it).
+    #[arg(long, value_name = "HOST:PORT")]
+    gate: Option<String>,
     /// No log lines on stderr (the startup line and summary still go to stdout).
     #[arg(long, short)]
     quiet: bool,
@@ -84,9 +88,9 @@ fn parse_speed(s: &str) -> Result<Speed, String> {
     }
 }
 
-/// `HOST:PORT` (an IP or a resolvable name) to one socket address.
-fn resolve(a: &str) -> Result<SocketAddr, UsageError> {
-    let bad = || UsageError(format!("--truth-addr `{a}`: expected HOST:PORT or `off`"));
+/// `HOST:PORT` (an IP or a resolvable name) of option `flag` to one socket address.
+fn resolve(flag: &str, a: &str, expected: &str) -> Result<SocketAddr, UsageError> {
+    let bad = || UsageError(format!("{flag} `{a}`: expected {expected}"));
     if let Ok(addr) = a.parse() {
         return Ok(addr);
     }
@@ -132,10 +136,14 @@ impl Args {
         server.speed = self.speed_factor;
         server.spin_us = self.spin_us;
         server.quiet = self.quiet;
+        server.gate = match self.gate.as_deref() {
+            Some(a) => Some(resolve("--gate", a, "HOST:PORT")?),
+            None => None,
+        };
         server.truth = match self.truth_addr.as_deref() {
             Some("off") => None,
             Some(a) => Some(TruthConfig {
-                addr: resolve(a)?,
+                addr: resolve("--truth-addr", a, "HOST:PORT or `off`")?,
                 rate_hz: truth_rate,
             }),
             None => Some(TruthConfig {

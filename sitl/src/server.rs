@@ -25,11 +25,16 @@
 //! or rests, paced at the speed factor (real time when `max`: nothing to serve), and the next
 //! autopilot to connect is served from where the physics is, starting in freewheel again.
 //!
-//! Speed: the socket is non-blocking; a lockstep wait spins for `spin_us` before blocking (DESIGN
-//! §8: a spinning reader cuts the loopback round trip from ~50 µs to ~7 µs), each frame is
-//! encoded into one reused buffer and written with one `write`, and TCP_NODELAY is set.
+//! Speed (DESIGN §8: the exchange bounds the speed across processes): once lockstep runs, the
+//! socket blocks, so a wait for the autopilot is one `read` (plus a busy spin of `spin_us`
+//! first when configured, default 0: on two cores shared by three busy processes a spin takes
+//! the core the autopilot needs); each frame is encoded into one reused buffer and written with
+//! one `write`, and TCP_NODELAY is set. With `gate` (`airball fly`), HIL_SENSOR also waits for
+//! the ground station's sim-time allowance ([`gate`]). The summary splits each exchange's wall
+//! time into the autopilot's turn and the simulator's turn.
 
 pub mod codec;
+pub mod gate;
 pub mod ingress;
 pub mod lockstep;
 pub mod messages;
@@ -44,7 +49,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use crate::sim::{ActuatorCommand, SensorFrame, Simulator};
 use crate::truth::{TruthConfig, TruthStream};
 use codec::{FrameParser, FrameWriter, LinkStats};
-use lockstep::{CommandWatchdog, Every, Pacer, Speed};
+use gate::{GateStats, SimGate};
+use lockstep::{CommandWatchdog, Every, LatencyHistogram, Pacer, Speed};
 use messages::HeldSensors;
 
 /// First simulator TCP port; instance `i` listens on this + `i`.
@@ -66,8 +72,8 @@ pub struct ServerConfig {
     pub lockstep_rate_hz: f64,
     /// Sim time pace (default 1× wall time).
     pub speed: Speed,
-    /// How long a lockstep wait spins before it blocks [µs of wall time] (default 200; 0 never
-    /// spins).
+    /// How long a lockstep wait spins before it blocks [µs of wall time] (default 0: never
+    /// spins; measured faster on two shared cores, see `missions/benches/e2e_mavlink.rs`).
     pub spin_us: u64,
     /// Ground-truth UDP stream (default 127.0.0.1:19410+instance at 50 Hz); `None` disables it.
     pub truth: Option<TruthConfig>,
@@ -80,6 +86,9 @@ pub struct ServerConfig {
     pub utc_at_zero_us: Option<u64>,
     /// Suppress log lines on stderr.
     pub quiet: bool,
+    /// A ground station in the lockstep ([`gate`]): HIL_SENSOR waits for its sim-time
+    /// allowance; `None` (default) runs without one, as any PX4 simulator.
+    pub gate: Option<SocketAddr>,
 }
 
 impl ServerConfig {
@@ -90,7 +99,7 @@ impl ServerConfig {
             bind: (lo, SIM_BASE_PORT + instance).into(),
             lockstep_rate_hz: 250.0,
             speed: Speed::Factor(1.0),
-            spin_us: 200,
+            spin_us: 0,
             truth: Some(TruthConfig {
                 addr: (lo, crate::truth::TRUTH_BASE_PORT + instance).into(),
                 rate_hz: crate::truth::DEFAULT_TRUTH_RATE_HZ,
@@ -99,6 +108,7 @@ impl ServerConfig {
             stall_log_ms: 1000,
             utc_at_zero_us: None,
             quiet: false,
+            gate: None,
         }
     }
 }
@@ -152,6 +162,14 @@ pub struct Summary {
     pub link: LinkStats,
     /// Ground-truth datagrams sent.
     pub truth_sent: u64,
+    /// Lockstep round trips, wall time from a frame written to the autopilot's reply read (the
+    /// autopilot's turn: wake-up, control tick, telemetry, reply).
+    pub reply_wait: LatencyHistogram,
+    /// Wall time from the reply read to the next frame written (the simulator's turn: physics,
+    /// sensors, ground truth, gate, encoding, write).
+    pub sim_turn: LatencyHistogram,
+    /// The ground-station gate, when there is one.
+    pub gate: Option<GateStats>,
 }
 
 impl Summary {
@@ -191,7 +209,29 @@ impl fmt::Display for Summary {
             self.dropped_frames,
             self.stalls,
             self.clients,
-        )
+        )?;
+        if self.reply_wait.count() > 0 {
+            write!(
+                f,
+                ", autopilot turn p50/p90/p99/max {}, simulator turn {}",
+                self.reply_wait, self.sim_turn
+            )?;
+        }
+        if let Some(g) = &self.gate {
+            write!(
+                f,
+                ", gate holds {} ({:.3} s wall), escapes {}{}",
+                g.holds,
+                g.held_us as f64 * 1e-6,
+                g.escapes,
+                if g.station_gone {
+                    " (station gone: gate released)"
+                } else {
+                    ""
+                }
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -217,7 +257,18 @@ pub struct Server {
     pacer: Pacer,
     /// Freewheel pace (the speed factor, or real time when `max`).
     freewheel_pacer: Pacer,
+    /// The ground station's sim-time gate, when configured.
+    gate: Option<SimGate>,
     counters: Counters,
+    /// Exchange timing (wall time), for the summary.
+    timing: Timing,
+}
+
+/// Wall-time split of the lockstep exchanges.
+#[derive(Debug, Default, Clone, Copy)]
+struct Timing {
+    reply_wait: LatencyHistogram,
+    sim_turn: LatencyHistogram,
 }
 
 #[derive(Debug, Default, Clone, Copy)]
@@ -271,6 +322,16 @@ impl Server {
                 .duration_since(UNIX_EPOCH)
                 .map_or(0, |d| d.as_micros() as u64)
         });
+        let gate = match cfg.gate {
+            Some(addr) => Some(
+                SimGate::connect(addr).map_err(|source| ServerError::Socket {
+                    what: "gate UDP socket for",
+                    addr,
+                    source,
+                })?,
+            ),
+            None => None,
+        };
         let freewheel_speed = match cfg.speed {
             Speed::Max => Speed::Factor(1.0),
             s => s,
@@ -292,7 +353,9 @@ impl Server {
             hil_state: None,
             pacer: Pacer::new(cfg.speed),
             freewheel_pacer: Pacer::new(freewheel_speed),
+            gate,
             counters: Counters::default(),
+            timing: Timing::default(),
         })
     }
 
@@ -355,6 +418,9 @@ impl Server {
             clients: c.clients,
             link: self.parser.stats(),
             truth_sent: self.truth.as_ref().map_or(0, TruthStream::sent),
+            reply_wait: self.timing.reply_wait,
+            sim_turn: self.timing.sim_turn,
+            gate: self.gate.as_ref().map(SimGate::stats),
         }
     }
 

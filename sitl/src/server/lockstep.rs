@@ -211,6 +211,108 @@ impl Pacer {
     }
 }
 
+/// Buckets per octave of [`LatencyHistogram`] (resolution 2^(1/4) ≈ 19 %).
+const BUCKETS_PER_OCTAVE: f64 = 4.0;
+/// Buckets: 1 µs up to 2^24 µs (≈ 17 s); longer waits land in the last one.
+const BUCKETS: usize = 96;
+
+/// Wall-time latencies [µs] in logarithmic buckets: bounded memory however long the run, and
+/// quantiles within one bucket (19 %), which is what a profile of the exchange needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LatencyHistogram {
+    counts: [u64; BUCKETS],
+    n: u64,
+    sum_us: f64,
+    max_us: f64,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self {
+            counts: [0; BUCKETS],
+            n: 0,
+            sum_us: 0.0,
+            max_us: 0.0,
+        }
+    }
+}
+
+impl LatencyHistogram {
+    /// Add one sample.
+    pub fn record(&mut self, d: Duration) {
+        let us = d.as_secs_f64() * 1e6;
+        let k = if us <= 1.0 {
+            0
+        } else {
+            ((us.log2() * BUCKETS_PER_OCTAVE).ceil() as usize).min(BUCKETS - 1)
+        };
+        self.counts[k] += 1;
+        self.n += 1;
+        self.sum_us += us;
+        self.max_us = self.max_us.max(us);
+    }
+
+    /// Samples recorded.
+    pub fn count(&self) -> u64 {
+        self.n
+    }
+
+    /// Mean [µs] (0 when empty).
+    pub fn mean_us(&self) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            self.sum_us / self.n as f64
+        }
+    }
+
+    /// Largest sample [µs].
+    pub fn max_us(&self) -> f64 {
+        self.max_us
+    }
+
+    /// The `q` quantile (0..=1) [µs]: the upper edge of the bucket it falls in (0 when empty).
+    pub fn quantile_us(&self, q: f64) -> f64 {
+        if self.n == 0 {
+            return 0.0;
+        }
+        let rank = ((q.clamp(0.0, 1.0) * self.n as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (k, c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen >= rank {
+                return 2f64.powf(k as f64 / BUCKETS_PER_OCTAVE).min(self.max_us);
+            }
+        }
+        self.max_us
+    }
+
+    /// Merge another histogram into this one.
+    pub fn merge(&mut self, other: &LatencyHistogram) {
+        for (a, b) in self.counts.iter_mut().zip(other.counts.iter()) {
+            *a += b;
+        }
+        self.n += other.n;
+        self.sum_us += other.sum_us;
+        self.max_us = self.max_us.max(other.max_us);
+    }
+}
+
+impl std::fmt::Display for LatencyHistogram {
+    /// `p50/p90/p99/max` [µs], e.g. `12/30/85/2100 µs`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:.0}/{:.0}/{:.0}/{:.0} µs (mean {:.1})",
+            self.quantile_us(0.5),
+            self.quantile_us(0.9),
+            self.quantile_us(0.99),
+            self.max_us,
+            self.mean_us()
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -296,5 +398,26 @@ mod tests {
         assert!(wall >= Duration::from_millis(49), "{wall:?}");
         // Generous: sleeps overshoot on a loaded machine, but never accumulate.
         assert!(wall < Duration::from_secs(1), "{wall:?}");
+    }
+
+    #[test]
+    fn histogram_quantiles_are_within_a_bucket() {
+        let mut h = LatencyHistogram::default();
+        assert_eq!(h.quantile_us(0.5), 0.0);
+        for us in 1..=1000u64 {
+            h.record(Duration::from_micros(us));
+        }
+        assert_eq!(h.count(), 1000);
+        assert!((h.mean_us() - 500.5).abs() < 1e-9);
+        for (q, exact) in [(0.5, 500.0), (0.9, 900.0), (0.99, 990.0)] {
+            let got = h.quantile_us(q);
+            assert!(got >= exact && got <= exact * 1.19 + 1.0, "q{q}: {got}");
+        }
+        assert_eq!(h.quantile_us(1.0), 1000.0);
+        let mut m = LatencyHistogram::default();
+        m.record(Duration::from_secs(100));
+        m.merge(&h);
+        assert_eq!(m.count(), 1001);
+        assert_eq!(m.max_us(), 100e6);
     }
 }

@@ -73,6 +73,10 @@ struct Session {
     pending_steps: u32,
     /// When the current lockstep wait began, and whether it was logged as a stall.
     waiting_since: Option<(Instant, bool)>,
+    /// When the last lockstep frame was written (its reply not read yet).
+    sent_at: Option<Instant>,
+    /// When the reply that the next frame answers was read.
+    reply_at: Option<Instant>,
 }
 
 impl Server {
@@ -100,6 +104,8 @@ impl Server {
             lockstep: LockstepState::new(self.period_us),
             pending_steps: 0,
             waiting_since: None,
+            sent_at: None,
+            reply_at: None,
         };
         match self.session_loop(&mut conn, &mut s, shutdown) {
             Ok(end) => end,
@@ -117,47 +123,121 @@ impl Server {
             if shutdown.load(Ordering::Relaxed) {
                 return Ok(End::Shutdown);
             }
+            if s.lockstep.is_active() {
+                if !self.lockstep_turn(conn, s)? {
+                    return Ok(End::Closed);
+                }
+                continue;
+            }
             if !self.pump(conn, s)? {
                 return Ok(End::Closed);
             }
             if s.lockstep.is_active() {
-                if s.pending_steps > 0 {
-                    s.pending_steps -= 1;
-                    s.waiting_since = None;
-                    self.exchange(conn, s, true)?;
-                    continue;
-                }
-                let (since, mut logged) = *s.waiting_since.get_or_insert((Instant::now(), false));
-                let waited = since.elapsed();
-                let stall = Duration::from_millis(self.cfg.stall_log_ms);
-                if !logged && waited >= stall {
-                    self.counters.stalls += 1;
-                    logged = true;
-                    s.waiting_since = Some((since, true));
-                    self.log(format_args!(
-                        "no HIL_ACTUATOR_CONTROLS for {:.1} s of wall time at sim time {:.3} s; \
-                         still waiting",
-                        waited.as_secs_f64(),
-                        self.sim_s()
-                    ));
-                }
-                let spin = Duration::from_micros(self.cfg.spin_us);
-                // Wake at the stall threshold to log it on time; after that, wait on.
-                let deadline = (!logged).then(|| since + stall);
-                if !self.wait_for_data(conn, spin, deadline)? {
-                    return Ok(End::Closed);
-                }
-            } else {
-                let next_us = self.sim.time_us() + self.period_us;
-                match self.freewheel_pacer.deadline(next_us) {
-                    Some(deadline) if deadline > Instant::now() => {
-                        if !self.wait_for_data(conn, Duration::ZERO, Some(deadline))? {
-                            return Ok(End::Closed);
-                        }
+                // The first lockstep reply arrived: the blocking lockstep reads take over.
+                self.enter_lockstep(conn)?;
+                continue;
+            }
+            let next_us = self.sim.time_us() + self.period_us;
+            match self.freewheel_pacer.deadline(next_us) {
+                Some(deadline) if deadline > Instant::now() => {
+                    if !self.wait_for_data(conn, Some(deadline))? {
+                        return Ok(End::Closed);
                     }
-                    _ => self.exchange(conn, s, false)?,
+                }
+                _ => self.exchange(conn, s, false)?,
+            }
+        }
+    }
+
+    /// Lockstep from here on: the socket blocks (at most [`MAX_BLOCK`] per read or write), so
+    /// that a wait for the autopilot costs one `read` and no mode switches, unless a spin is
+    /// configured.
+    fn enter_lockstep(&mut self, conn: &mut Conn) -> io::Result<()> {
+        conn.stream.set_write_timeout(Some(MAX_BLOCK))?;
+        conn.set_read_timeout(MAX_BLOCK)?;
+        conn.set_nonblocking(false)
+    }
+
+    /// One turn of the lockstep loop: act on the frames read so far (step when a reply asks for
+    /// it), else wait for the autopilot. `Ok(false)`: end of stream.
+    fn lockstep_turn(&mut self, conn: &mut Conn, s: &mut Session) -> io::Result<bool> {
+        let before = s.pending_steps;
+        while let Some(frame) = self.parser.next_frame() {
+            self.dispatch(frame, s);
+        }
+        if before == 0
+            && s.pending_steps > 0
+            && let Some(sent) = s.sent_at.take()
+        {
+            self.timing.reply_wait.record(sent.elapsed());
+            s.reply_at = Some(Instant::now());
+        }
+        if !self.writer.out.is_empty() {
+            self.flush(conn)?;
+        }
+        if s.pending_steps > 0 {
+            s.pending_steps -= 1;
+            s.waiting_since = None;
+            self.exchange(conn, s, true)?;
+            return Ok(true);
+        }
+        if self.parser.resync_stalled() {
+            return Ok(true);
+        }
+        let (since, logged) = *s.waiting_since.get_or_insert((Instant::now(), false));
+        let waited = since.elapsed();
+        if !logged && waited >= Duration::from_millis(self.cfg.stall_log_ms) {
+            self.counters.stalls += 1;
+            s.waiting_since = Some((since, true));
+            self.log(format_args!(
+                "no HIL_ACTUATOR_CONTROLS for {:.1} s of wall time at sim time {:.3} s; \
+                 still waiting",
+                waited.as_secs_f64(),
+                self.sim_s()
+            ));
+        }
+        self.read_lockstep(conn)
+    }
+
+    /// Wait for the autopilot's bytes: spin on non-blocking reads for `spin_us` when configured,
+    /// then one blocking read (at most [`MAX_BLOCK`]; the caller loops and checks shutdown and
+    /// stalls). `Ok(false)`: end of stream.
+    fn read_lockstep(&mut self, conn: &mut Conn) -> io::Result<bool> {
+        let spin = Duration::from_micros(self.cfg.spin_us);
+        if !spin.is_zero() {
+            conn.set_nonblocking(true)?;
+            let start = Instant::now();
+            loop {
+                match self.parser.fill_from(&mut conn.stream) {
+                    Ok(0) => return Ok(false),
+                    // The socket stays non-blocking: the next turn spins first again.
+                    Ok(_) => return Ok(true),
+                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                        if start.elapsed() >= spin {
+                            break;
+                        }
+                        std::hint::spin_loop();
+                    }
+                    Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                    Err(e) => return Err(e),
                 }
             }
+            conn.set_nonblocking(false)?;
+        }
+        match self.parser.fill_from(&mut conn.stream) {
+            Ok(0) => Ok(false),
+            Ok(_) => Ok(true),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock
+                        | io::ErrorKind::TimedOut
+                        | io::ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(true)
+            }
+            Err(e) => Err(e),
         }
     }
 
@@ -190,34 +270,9 @@ impl Server {
         Ok(true)
     }
 
-    /// Wait until bytes arrive (they land in the parser) or `deadline` passes: spin for `spin`
-    /// first, then block for at most [`MAX_BLOCK`] (the caller loops). `Ok(false)`: end of
-    /// stream.
-    fn wait_for_data(
-        &mut self,
-        conn: &mut Conn,
-        spin: Duration,
-        deadline: Option<Instant>,
-    ) -> io::Result<bool> {
-        let start = Instant::now();
-        if !spin.is_zero() {
-            loop {
-                match self.parser.fill_from(&mut conn.stream) {
-                    Ok(0) => return Ok(false),
-                    Ok(_) => return Ok(true),
-                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                        if start.elapsed() >= spin {
-                            break;
-                        }
-                        // Poll politely: three busy processes share two cores (DESIGN §8), and
-                        // the autopilot we are waiting for may need this one.
-                        std::thread::yield_now();
-                    }
-                    Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                    Err(e) => return Err(e),
-                }
-            }
-        }
+    /// Freewheel: wait until bytes arrive (they land in the parser) or `deadline` passes,
+    /// blocking for at most [`MAX_BLOCK`] (the caller loops). `Ok(false)`: end of stream.
+    fn wait_for_data(&mut self, conn: &mut Conn, deadline: Option<Instant>) -> io::Result<bool> {
         let mut block = MAX_BLOCK;
         if let Some(d) = deadline {
             block = block.min(d.saturating_duration_since(Instant::now()));
@@ -268,6 +323,10 @@ impl Server {
 
     /// Advance one control period and send the frame.
     fn exchange(&mut self, conn: &mut Conn, s: &mut Session, lockstep: bool) -> io::Result<()> {
+        if let Some(gate) = &mut self.gate {
+            // Hold before stepping: the ground station has not caught up with this frame yet.
+            gate.wait_for(self.sim.time_us() + self.period_us);
+        }
         let frame = self.advance();
         if lockstep {
             self.counters.exchanges += 1;
@@ -281,7 +340,15 @@ impl Server {
         }
         self.emit_frame(&frame);
         s.lockstep.on_frame_sent(frame.time_us);
-        self.flush(conn)
+        self.flush(conn)?;
+        if lockstep {
+            let now = Instant::now();
+            if let Some(reply) = s.reply_at.take() {
+                self.timing.sim_turn.record(now - reply);
+            }
+            s.sent_at = Some(now);
+        }
+        Ok(())
     }
 
     /// Append one frame's messages in protocol order, HIL_SENSOR last.
