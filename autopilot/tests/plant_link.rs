@@ -318,7 +318,9 @@ fn lockstep_round_trip_is_fast() {
     }
     let total = sim.join().expect("fake sim");
     let per = total / N as u32;
-    println!("lockstep round trip over loopback TCP (fake sim, spin 20 µs): {per:?} per exchange");
+    println!(
+        "lockstep round trip over loopback TCP (fake sim, blocking reads): {per:?} per exchange"
+    );
     // Loose bound: the 2-core machine is shared with builds; the design figure is 6–66 µs.
     assert!(per < Duration::from_millis(2), "{per:?}");
 }

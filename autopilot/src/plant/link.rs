@@ -50,7 +50,11 @@ pub struct PlantLinkConfig {
     /// `recv_frame` returns [`PlantError::Timeout`] after this long without data; `None`
     /// blocks forever. Default 1 s.
     pub recv_timeout: Option<Duration>,
-    /// Spin on non-blocking TCP reads this long before blocking (0 disables). Default 20 µs.
+    /// Spin on non-blocking TCP reads this long before blocking (0 disables). Default 0: on
+    /// two cores shared by the simulator, the autopilot and a ground station, a spin burns the
+    /// core the simulator needs to answer (measured: 20 µs of spin cost ~40 µs of CPU per
+    /// exchange and no speed, `missions/benches/e2e_mavlink.rs`); a lone pair on idle cores
+    /// may gain from a few µs.
     pub spin: Duration,
     /// Ask the simulator for HIL_STATE_QUATERNION ground truth (not needed to fly). Default off.
     pub request_ground_truth: bool,
@@ -76,7 +80,7 @@ impl PlantLinkConfig {
             connect_timeout: Some(Duration::from_secs(60)),
             connect_retry: Duration::from_millis(50),
             recv_timeout: Some(Duration::from_secs(1)),
-            spin: Duration::from_micros(20),
+            spin: Duration::ZERO,
             request_ground_truth: false,
             heartbeat_interval_us: 1_000_000,
             gps_unknown_acc_m: 1.0,

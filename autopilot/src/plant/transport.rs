@@ -1,9 +1,12 @@
 //! Byte transports under the plant link: a TCP client socket or a serial port.
 //!
-//! The TCP reader spins on non-blocking reads for a short while before it blocks: a lockstep
-//! exchange on loopback takes 48–66 µs when both sides sleep in the kernel and 6–7 µs when the
-//! reader spins (DESIGN §8). The socket is switched back to blocking before each read returns,
-//! so the writer (a clone of the same socket) always sees a blocking socket.
+//! The TCP reader blocks in `read` (bounded by the receive timeout). It can spin on
+//! non-blocking reads for a while first (a lockstep exchange on loopback takes 48–66 µs when
+//! both sides sleep in the kernel and 6–7 µs when the reader spins, DESIGN §8), but that costs
+//! two mode switches per read and a core the simulator may need, so the default is no spin
+//! ([`super::PlantLinkConfig::spin`]). After a spin the socket is switched back to blocking
+//! before the read returns, so the writer (a clone of the same socket) always sees a blocking
+//! socket.
 
 use std::io::{self, Read, Write};
 use std::net::TcpStream;
