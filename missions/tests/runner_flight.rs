@@ -441,20 +441,27 @@ fn flies_a_flip_mission_end_to_end_and_tracks_it_exactly() {
         out.stats
     );
 
-    // Commands in PX4's offboard order: stream rates, OFFBOARD, arm (retried until the
-    // "estimator" is ready), land.
+    // Commands in PX4's offboard order: stream rates (the three the flight reads, then the
+    // unused ones off), OFFBOARD, arm (retried until the "estimator" is ready), land.
     let cmds: Vec<MavCmd> = fake.commands.iter().map(|c| c.0).collect();
-    assert_eq!(
-        &cmds[..4],
-        &[
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            MavCmd::MAV_CMD_DO_SET_MODE,
-        ]
+    let n_streams = 3 + missions::runner::flight::UNUSED_STREAMS.len();
+    assert!(
+        cmds[..n_streams]
+            .iter()
+            .all(|&c| c == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL),
+        "{cmds:?}"
     );
+    let offs: Vec<(f32, f32)> = fake.commands[3..n_streams]
+        .iter()
+        .map(|c| (c.1, c.2))
+        .collect();
+    assert!(
+        offs.iter().all(|&(_, interval)| interval == -1.0),
+        "{offs:?}"
+    );
+    assert_eq!(cmds[n_streams], MavCmd::MAV_CMD_DO_SET_MODE);
     assert_eq!(
-        fake.commands[3].3,
+        fake.commands[n_streams].3,
         MavResult::MAV_RESULT_ACCEPTED,
         "OFFBOARD after the prestream"
     );

@@ -467,26 +467,3 @@ fn run_directories_are_named_by_utc_time() {
     assert_eq!(utc_timestamp(4_102_444_799), "20991231-235959");
     assert_eq!(run_dir_name("flips x/2", 0), "flips_x_2-19700101-000000");
 }
-
-#[test]
-fn hil_sensor_time_is_read_from_v2_v1_and_trimmed_frames() {
-    use mavlink_ext::airball::HIL_SENSOR_DATA;
-    use missions::runner::gate::hil_sensor_time_us;
-    let mut enc = Encoder::new(1, 200);
-    let f = enc.encode(&MavMessage::HIL_SENSOR(HIL_SENSOR_DATA {
-        time_usec: 123_456_789,
-        xacc: 1.0,
-        ..Default::default()
-    }));
-    assert_eq!(hil_sensor_time_us(&f), Some(123_456_789));
-    // A payload trimmed to its first byte (MAVLink 2 drops trailing zeros) is zero-extended.
-    let trimmed = [0xFD, 1, 0, 0, 0, 1, 200, 107, 0, 0, 0x05, 0, 0];
-    assert_eq!(hil_sensor_time_us(&trimmed), Some(5));
-    // MAVLink 1 header layout.
-    let mut v1 = vec![0xFE, 8, 0, 1, 200, 107];
-    v1.extend(7_000u64.to_le_bytes());
-    v1.extend([0, 0]);
-    assert_eq!(hil_sensor_time_us(&v1), Some(7_000));
-    assert_eq!(hil_sensor_time_us(&enc.encode(&heartbeat(0, false))), None);
-    assert_eq!(hil_sensor_time_us(&[0xFD, 0x01]), None, "cut short");
-}

@@ -2,19 +2,20 @@
 //! `udpin`, and answer to whoever sent the first datagram) and the simulator's ground truth
 //! (19410+i).
 //!
-//! Each socket has a reader thread blocked in `recv_from` that hands datagrams over a channel,
-//! stamped with the wall time they arrived. The flight loop waits on that channel, so it wakes
-//! within microseconds of a datagram without spinning: at `--speed-factor max` three busy
-//! processes share two cores, and a polling loop would steal the time the simulator and the
-//! autopilot need.
+//! Both sockets are non-blocking and read by the flight loop itself, which sleeps in `poll(2)`
+//! on the two of them when nothing is waiting. It wakes within microseconds of a datagram
+//! without spinning (at `--speed-factor max` three busy processes share two cores, and a
+//! polling loop would steal the time the simulator and the autopilot need), and without the
+//! reader threads and channel an earlier version used: those cost two wake-ups per datagram
+//! instead of one, at several hundred datagrams per second of sim time.
 
+use std::cell::{Cell, RefCell};
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, Sender, channel};
-use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
+use std::os::fd::AsFd;
 use std::time::Duration;
+
+use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 
 use super::tlog::unix_time_us;
 
@@ -32,7 +33,7 @@ pub enum Source {
 pub struct Datagram {
     /// Link.
     pub source: Source,
-    /// Arrival [µs since the UNIX epoch].
+    /// Arrival [µs since the UNIX epoch] (when it was read).
     pub unix_us: u64,
     /// Sender.
     pub from: SocketAddr,
@@ -40,104 +41,46 @@ pub struct Datagram {
     pub bytes: Vec<u8>,
 }
 
-/// How long a reader blocks before it checks whether to stop.
-const READ_TIMEOUT: Duration = Duration::from_millis(50);
 /// Largest datagram read (UDP's limit: several frames may share one).
 const MAX_DATAGRAM: usize = 65_536;
 
-/// Both links and their reader threads (joined on drop).
+/// Both links, read from the caller's thread.
 pub struct Links {
     api: UdpSocket,
-    api_remote: Arc<Mutex<SocketAddr>>,
-    rx: Receiver<Datagram>,
-    stop: Arc<AtomicBool>,
-    threads: Vec<JoinHandle<()>>,
+    truth: UdpSocket,
+    api_remote: Cell<SocketAddr>,
+    learned: Cell<bool>,
+    /// Which socket is read first next time, so that a flood on one cannot starve the other.
+    truth_first: Cell<bool>,
+    buf: RefCell<Box<[u8]>>,
 }
 
 fn bind(addr: SocketAddr, what: &str) -> io::Result<UdpSocket> {
-    UdpSocket::bind(addr).map_err(|e| {
+    let s = UdpSocket::bind(addr).map_err(|e| {
         io::Error::new(
             e.kind(),
             format!("cannot listen for the {what} on udp {addr}: {e} (another ground station or run on this instance? choose another --instance)"),
         )
-    })
-}
-
-fn reader(
-    socket: UdpSocket,
-    source: Source,
-    tx: Sender<Datagram>,
-    stop: Arc<AtomicBool>,
-    api_remote: Option<Arc<Mutex<SocketAddr>>>,
-) {
-    let mut buf = vec![0u8; MAX_DATAGRAM];
-    let mut learned = false;
-    while !stop.load(Ordering::Relaxed) {
-        match socket.recv_from(&mut buf) {
-            Ok((n, from)) => {
-                if let (Some(remote), false) = (&api_remote, learned) {
-                    // As MAVSDK's udpin: answer where the vehicle speaks from.
-                    if let Ok(mut r) = remote.lock() {
-                        *r = from;
-                    }
-                    learned = true;
-                }
-                let d = Datagram {
-                    source,
-                    unix_us: unix_time_us(),
-                    from,
-                    bytes: buf[..n].to_vec(),
-                };
-                if tx.send(d).is_err() {
-                    return;
-                }
-            }
-            // Timeouts let the loop see `stop`; ECONNREFUSED after our own send to a closed
-            // port is reported on the next recv and means nothing here.
-            Err(_) => continue,
-        }
-    }
+    })?;
+    s.set_nonblocking(true)?;
+    Ok(s)
 }
 
 impl Links {
-    /// Bind both sockets and start the readers. `api_vehicle` is where the API link sends until
-    /// the vehicle's first datagram shows its address.
+    /// Bind both sockets. `api_vehicle` is where the API link sends until the vehicle's first
+    /// datagram shows its address.
     pub fn open(
         api_listen: SocketAddr,
         api_vehicle: SocketAddr,
         truth_listen: SocketAddr,
     ) -> io::Result<Self> {
-        let api = bind(api_listen, "autopilot API link")?;
-        let truth = bind(truth_listen, "simulator ground truth")?;
-        api.set_read_timeout(Some(READ_TIMEOUT))?;
-        truth.set_read_timeout(Some(READ_TIMEOUT))?;
-        let (tx, rx) = channel();
-        let stop = Arc::new(AtomicBool::new(false));
-        let api_remote = Arc::new(Mutex::new(api_vehicle));
-        let mut threads = Vec::new();
-        {
-            let (s, tx, stop, r) = (
-                api.try_clone()?,
-                tx.clone(),
-                stop.clone(),
-                api_remote.clone(),
-            );
-            threads.push(std::thread::spawn(move || {
-                reader(s, Source::Api, tx, stop, Some(r));
-            }));
-        }
-        {
-            let stop = stop.clone();
-            threads.push(std::thread::spawn(move || {
-                reader(truth, Source::Truth, tx, stop, None);
-            }));
-        }
         Ok(Self {
-            api,
-            api_remote,
-            rx,
-            stop,
-            threads,
+            api: bind(api_listen, "autopilot API link")?,
+            truth: bind(truth_listen, "simulator ground truth")?,
+            api_remote: Cell::new(api_vehicle),
+            learned: Cell::new(false),
+            truth_first: Cell::new(false),
+            buf: RefCell::new(vec![0u8; MAX_DATAGRAM].into_boxed_slice()),
         })
     }
 
@@ -148,10 +91,7 @@ impl Links {
 
     /// Where API frames go now.
     pub fn api_remote(&self) -> SocketAddr {
-        match self.api_remote.lock() {
-            Ok(r) => *r,
-            Err(poisoned) => *poisoned.into_inner(),
-        }
+        self.api_remote.get()
     }
 
     /// Send bytes on the API link.
@@ -159,22 +99,66 @@ impl Links {
         self.api.send_to(bytes, self.api_remote()).map(|_| ())
     }
 
-    /// Next datagram, waiting up to `timeout`; `None` on timeout.
-    pub fn recv_timeout(&self, timeout: Duration) -> Option<Datagram> {
-        self.rx.recv_timeout(timeout).ok()
+    /// One non-blocking read of `source`'s socket.
+    fn read(&self, source: Source) -> Option<Datagram> {
+        let socket = match source {
+            Source::Api => &self.api,
+            Source::Truth => &self.truth,
+        };
+        let mut buf = self.buf.borrow_mut();
+        loop {
+            match socket.recv_from(&mut buf) {
+                Ok((n, from)) => {
+                    if source == Source::Api && !self.learned.get() {
+                        // As MAVSDK's udpin: answer where the vehicle speaks from.
+                        self.api_remote.set(from);
+                        self.learned.set(true);
+                    }
+                    return Some(Datagram {
+                        source,
+                        unix_us: unix_time_us(),
+                        from,
+                        bytes: buf[..n].to_vec(),
+                    });
+                }
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                // WouldBlock: nothing waiting. ECONNREFUSED after our own send to a closed port
+                // is reported on a later recv and means nothing here; other errors would only
+                // repeat, and the flight's stall timeout reports a dead link.
+                Err(_) => return None,
+            }
+        }
     }
 
     /// Next datagram if one is waiting.
     pub fn try_recv(&self) -> Option<Datagram> {
-        self.rx.try_recv().ok()
+        let order = if self.truth_first.get() {
+            [Source::Truth, Source::Api]
+        } else {
+            [Source::Api, Source::Truth]
+        };
+        self.truth_first.set(!self.truth_first.get());
+        order.into_iter().find_map(|s| self.read(s))
     }
-}
 
-impl Drop for Links {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        for t in self.threads.drain(..) {
-            let _ = t.join();
+    /// Next datagram, waiting up to `timeout` (millisecond resolution, at least 1 ms when not
+    /// zero); `None` on timeout.
+    pub fn recv_timeout(&self, timeout: Duration) -> Option<Datagram> {
+        if let Some(d) = self.try_recv() {
+            return Some(d);
+        }
+        if timeout.is_zero() {
+            return None;
+        }
+        let ms = u16::try_from(timeout.as_millis().max(1)).unwrap_or(u16::MAX);
+        let mut fds = [
+            PollFd::new(self.api.as_fd(), PollFlags::POLLIN),
+            PollFd::new(self.truth.as_fd(), PollFlags::POLLIN),
+        ];
+        match poll(&mut fds, PollTimeout::from(ms)) {
+            Ok(n) if n > 0 => self.try_recv(),
+            // Timeout, or EINTR (a signal: the caller's check sees it).
+            _ => None,
         }
     }
 }

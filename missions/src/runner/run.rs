@@ -8,7 +8,7 @@ use anyhow::{Context as _, bail};
 
 use super::cli::{FlyArgs, ProcessArgs, SimArgs, Speed};
 use super::flight::{Flight, FlightConfig, FlightError, FlightStats};
-use super::gate::{Gate, LockstepProxy};
+use super::gate::Gate;
 use super::link::Links;
 use super::ports::Ports;
 use super::procs::{AUTOPILOT_BIN, ChildProcess, ProcessGroup, SITL_BIN, locate_binary};
@@ -74,8 +74,8 @@ fn unix_s() -> u64 {
         .map_or(0, |d| d.as_secs())
 }
 
-/// Arguments of `airball-sitl`.
-fn sitl_args(procs: &ProcessArgs, speed: Speed) -> Vec<String> {
+/// Arguments of `airball-sitl`; `gate` is the ground station's end of the sim-time gate.
+fn sitl_args(procs: &ProcessArgs, speed: Speed, gate: Option<std::net::SocketAddr>) -> Vec<String> {
     let mut a = vec![
         "--instance".into(),
         procs.instance.to_string(),
@@ -87,6 +87,9 @@ fn sitl_args(procs: &ProcessArgs, speed: Speed) -> Vec<String> {
     }
     if let Some(f) = &procs.airframe {
         a.extend(["--airframe".into(), f.display().to_string()]);
+    }
+    if let Some(g) = gate {
+        a.extend(["--gate".into(), g.to_string()]);
     }
     a.extend(procs.sitl_args.iter().cloned());
     a
@@ -107,14 +110,13 @@ fn autopilot_args(procs: &ProcessArgs, params: &Path, gcs_remote: Option<String>
     a
 }
 
-/// Start the simulator, then the autopilot (its `--sim` to `proxy` when there is one), each
-/// waited for until it says it is ready; children go into `group`.
+/// Start the simulator, then the autopilot, each waited for until it says it is ready;
+/// children go into `group`.
 fn start_stack(
     group: &mut ProcessGroup,
     dir: &Path,
     sitl: Vec<String>,
-    mut autopilot: Vec<String>,
-    proxy: Option<&mut LockstepProxy>,
+    autopilot: Vec<String>,
     interrupted: &AtomicBool,
 ) -> anyhow::Result<()> {
     let sitl_exe = locate_binary(SITL_BIN).map_err(anyhow::Error::msg)?;
@@ -126,9 +128,6 @@ fn start_stack(
         .push(p)
         .wait_ready(SITL_READY, READY_TIMEOUT, &stop)
         .map_err(anyhow::Error::msg)?;
-    if let Some(proxy) = &proxy {
-        autopilot.extend(["--sim".into(), format!("tcp:{}", proxy.local_addr()?)]);
-    }
     let log = dir.join("airball-autopilot.log");
     let p = ChildProcess::spawn(AUTOPILOT_BIN, &ap_exe, &autopilot, &log)
         .with_context(|| format!("starting {}", ap_exe.display()))?;
@@ -136,24 +135,6 @@ fn start_stack(
         .push(p)
         .wait_ready(AUTOPILOT_READY, READY_TIMEOUT, &stop)
         .map_err(anyhow::Error::msg)?;
-    if let Some(proxy) = proxy {
-        let mut keep_waiting = || -> Result<(), String> {
-            if stop() {
-                return Err("interrupted".to_string());
-            }
-            match group.first_exited() {
-                Some((p, status)) => Err(format!(
-                    "{} exited ({status}):\n{}",
-                    p.name(),
-                    p.log_tail(20)
-                )),
-                None => Ok(()),
-            }
-        };
-        proxy
-            .connect(READY_TIMEOUT, &mut keep_waiting)
-            .map_err(anyhow::Error::msg)?;
-    }
     Ok(())
 }
 
@@ -175,9 +156,8 @@ pub fn sim(args: &SimArgs, interrupted: &AtomicBool) -> anyhow::Result<()> {
     start_stack(
         &mut group,
         &dir,
-        sitl_args(&args.procs, args.speed_factor),
+        sitl_args(&args.procs, args.speed_factor, None),
         autopilot_args(&args.procs, &params, None),
-        None,
         interrupted,
     )?;
     let i = ports.instance;
@@ -300,21 +280,22 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
     let tlog = TlogWriter::create(dir.join("api.tlog"))
         .with_context(|| format!("creating {}", dir.join("api.tlog").display()))?;
     let log = RunLog::create(dir.join("log.csv"))?;
-    let gate = Gate::new();
-    let mut proxy = if args.no_lockstep {
+    let gate = if args.no_lockstep {
         None
     } else {
-        let sim = std::net::SocketAddr::from(([127, 0, 0, 1], ports.sim_tcp()));
-        Some(LockstepProxy::bind(sim, gate.clone())?)
+        Some(Gate::bind().context("binding the lockstep gate socket")?)
+    };
+    let gate_addr = match &gate {
+        Some(g) => Some(g.local_addr()?),
+        None => None,
     };
     let started = Instant::now();
     let mut group = ProcessGroup::new();
     if let Err(e) = start_stack(
         &mut group,
         &dir,
-        sitl_args(&args.procs, args.speed_factor),
+        sitl_args(&args.procs, args.speed_factor, gate_addr),
         autopilot_args(&args.procs, &params, gcs),
-        proxy.as_mut(),
         interrupted,
     ) {
         // A run that never flew still says why in its directory.
@@ -347,8 +328,8 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
             Ok(())
         };
         let flight = Flight::new(cfg, &mission, &links, Some(tlog), log, &mut progress);
-        let flight = match &proxy {
-            Some(_) => flight.with_gate(gate.clone()),
+        let flight = match &gate {
+            Some(g) => flight.with_gate(g.clone()),
             None => flight,
         };
         flight.run(&mut check)
@@ -360,7 +341,6 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
     }
     progress.phase("stopping the processes");
     group.stop_all();
-    drop(proxy);
     drop(links);
     let summary = if outcome.rows.is_empty() {
         None
@@ -379,8 +359,8 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
         "lookahead_s": cfg.lookahead_s,
         "lockstep_gate": !args.no_lockstep,
         "gate_lead_s": cfg.gate_lead_s,
-        "gate_held_wall_s": gate.held_us() as f64 * 1e-6,
-        "gate_escapes": gate.escapes(),
+        "gate_held_wall_s": gate.as_ref().map(|g| g.held_us() as f64 * 1e-6),
+        "gate_escapes": gate.as_ref().map(|g| g.escapes()),
         "wall_s": started.elapsed().as_secs_f64(),
         "error": error.as_ref().map(ToString::to_string),
         "pass": summary.as_ref().map(|s| s.pass),

@@ -5,7 +5,8 @@
 //!
 //! 1. **connect**: HEARTBEAT of system 1+i, telemetry time stamps, ground truth;
 //! 2. **streams**: SET_MESSAGE_INTERVAL for LOCAL_POSITION_NED, ATTITUDE_QUATERNION and
-//!    AIRBALL_ACTUATOR_STATUS at the log rate (a refusal is a warning, not an error);
+//!    AIRBALL_ACTUATOR_STATUS at the log rate (a refusal is a warning, not an error), and off
+//!    for the high-rate streams the flight does not read ([`UNUSED_STREAMS`]);
 //! 3. **pose**: the resting pose from LOCAL_POSITION_NED and ATTITUDE_QUATERNION;
 //! 4. **prestream**: pose setpoints at the resting pose (OFFBOARD needs a stream first);
 //! 5. **engage**: DO_SET_MODE OFFBOARD, then arm (retried while TEMPORARILY_REJECTED or DENIED:
@@ -47,7 +48,7 @@ use crate::Mission;
 use crate::report::LogRow;
 
 pub use config::{FlightConfig, FlightError, FlightStats};
-pub use phases::Phase;
+pub use phases::{Phase, STREAMED, UNUSED_STREAMS};
 
 /// What a flight produced, whether or not it completed.
 pub struct FlightOutcome {

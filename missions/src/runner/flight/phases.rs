@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use mavlink_ext::airball::MavResult;
+use mavlink_ext::airball::{MavCmd, MavResult};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::{Flight, FlightError, LogWindow, Track};
@@ -18,6 +18,32 @@ pub const STREAMED: [(u32, &str); 3] = [
     (31, "ATTITUDE_QUATERNION"),
     (52000, "AIRBALL_ACTUATOR_STATUS"),
 ];
+
+/// Streams of PX4's onboard (API link) profile the flight does not read, switched off at connect
+/// (SET_MESSAGE_INTERVAL −1), as MAVSDK asks only for what it subscribes to: together about 340
+/// of the ~490 messages per second of sim time the link sends by default. At
+/// `--speed-factor max` each is a datagram that the autopilot sends and this process wakes up
+/// for, about a third of the CPU time of an exchange (measured, `benches/e2e_mavlink.rs`). The
+/// tlog keeps the streams above, HEARTBEAT and the 1-5 Hz status messages. A refusal is ignored.
+pub const UNUSED_STREAMS: [(u32, &str); 9] = [
+    (30, "ATTITUDE"),
+    (33, "GLOBAL_POSITION_INT"),
+    (105, "HIGHRES_IMU"),
+    (52001, "AIRBALL_CONTROLLER_STATUS"),
+    (83, "ATTITUDE_TARGET"),
+    (85, "POSITION_TARGET_LOCAL_NED"),
+    (36, "SERVO_OUTPUT_RAW"),
+    (24, "GPS_RAW_INT"),
+    (74, "VFR_HUD"),
+];
+
+/// SET_MESSAGE_INTERVAL `msg_id` off (interval −1, common.xml MAV_CMD_SET_MESSAGE_INTERVAL).
+fn stream_off(msg_id: u32) -> Command {
+    Command {
+        cmd: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        params: [msg_id as f32, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    }
+}
 
 /// Retry spacing after a temporary refusal (sim time, and at least this much wall time).
 const RETRY_SIM_US: u64 = 500_000;
@@ -257,16 +283,16 @@ impl Flight<'_> {
             }
             k += 1;
         }
-        if k >= STREAMED.len() {
+        if k >= STREAMED.len() + UNUSED_STREAMS.len() {
             self.progress.phase("waiting for the vehicle's position");
             return Ok(Phase::WaitPose { since: now });
         }
         if !self.cmd.busy() {
-            let (id, _) = STREAMED[k];
-            let msg = self.cmd.start(
-                Command::message_interval(id, self.cfg.telemetry_rate_hz),
-                now,
-            );
+            let command = match STREAMED.get(k) {
+                Some(&(id, _)) => Command::message_interval(id, self.cfg.telemetry_rate_hz),
+                None => stream_off(UNUSED_STREAMS[k - STREAMED.len()].0),
+            };
+            let msg = self.cmd.start(command, now);
             self.send(&msg)?;
         }
         Ok(Phase::Streams(k))
