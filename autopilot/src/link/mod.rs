@@ -30,6 +30,7 @@ mod commands;
 mod core;
 mod egress;
 mod fake;
+pub mod fuzzing;
 pub mod geo;
 pub mod ingress;
 pub mod outbox;
