@@ -156,6 +156,9 @@ pub struct Summary {
     pub drained_replies: u64,
     /// Lockstep waits longer than the stall threshold.
     pub stalls: u64,
+    /// Lockstep replies that answered an older frame than the last one sent (a frame was in
+    /// flight: the lockstep ran one period behind); 0 on a healthy link.
+    pub stale_replies: u64,
     /// Autopilot connections served.
     pub clients: u64,
     /// What arrived on the TCP link (all connections).
@@ -166,7 +169,9 @@ pub struct Summary {
     /// autopilot's turn: wake-up, control tick, telemetry, reply).
     pub reply_wait: LatencyHistogram,
     /// Wall time from the reply read to the next frame written (the simulator's turn: physics,
-    /// sensors, ground truth, gate, encoding, write).
+    /// sensors, ground truth, gate, encoding, write). When both processes share one CPU, the
+    /// autopilot woken by our write may run before the write returns, and part of its turn
+    /// shows up here; the sum of the two turns is the exchange either way.
     pub sim_turn: LatencyHistogram,
     /// The ground-station gate, when there is one.
     pub gate: Option<GateStats>,
@@ -189,7 +194,8 @@ impl fmt::Display for Summary {
             f,
             "sim time {:.3} s, {} exchanges, wall {:.3} s, real-time factor {:.2}, \
              {} exchanges/s, bad frames {} (crc {}, unknown {}, undecodable {}, truncated {}), \
-             junk bytes {}, freewheel frames {}, dropped {}, stalls {}, clients {}",
+             junk bytes {}, freewheel frames {}, dropped {}, stalls {}, stale replies {}, \
+             clients {}",
             self.sim_time_s,
             self.exchanges,
             self.wall_s,
@@ -208,6 +214,7 @@ impl fmt::Display for Summary {
             self.freewheel_frames,
             self.dropped_frames,
             self.stalls,
+            self.stale_replies,
             self.clients,
         )?;
         if self.reply_wait.count() > 0 {
@@ -278,6 +285,7 @@ struct Counters {
     dropped_frames: u64,
     drained_replies: u64,
     stalls: u64,
+    stale_replies: u64,
     clients: u64,
 }
 
@@ -415,6 +423,7 @@ impl Server {
             dropped_frames: c.dropped_frames,
             drained_replies: c.drained_replies,
             stalls: c.stalls,
+            stale_replies: c.stale_replies,
             clients: c.clients,
             link: self.parser.stats(),
             truth_sent: self.truth.as_ref().map_or(0, TruthStream::sent),

@@ -25,6 +25,7 @@ pub struct LockstepState {
     first_freewheel_us: Option<u64>,
     last_sent_us: u64,
     drain_left: u64,
+    stale_replies: u64,
 }
 
 impl LockstepState {
@@ -36,7 +37,15 @@ impl LockstepState {
             first_freewheel_us: None,
             last_sent_us: 0,
             drain_left: 0,
+            stale_replies: 0,
         }
+    }
+
+    /// Lockstep replies (after the drain) that named an earlier frame than the last one sent:
+    /// the exchange ran with a frame in flight, so the physics stepped on commands one period
+    /// old. Zero on a healthy link (clients that do not echo the time are not counted).
+    pub fn stale_replies(&self) -> u64 {
+        self.stale_replies
     }
 
     /// Whether lockstep has started on this connection.
@@ -75,6 +84,9 @@ impl LockstepState {
             self.drain_left -= 1;
             Reply::Drain
         } else {
+            if time_usec != 0 && time_usec < self.last_sent_us {
+                self.stale_replies += 1;
+            }
             Reply::Step
         }
     }

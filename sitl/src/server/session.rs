@@ -107,10 +107,12 @@ impl Server {
             sent_at: None,
             reply_at: None,
         };
-        match self.session_loop(&mut conn, &mut s, shutdown) {
+        let end = match self.session_loop(&mut conn, &mut s, shutdown) {
             Ok(end) => end,
             Err(e) => End::Error(e),
-        }
+        };
+        self.counters.stale_replies += s.lockstep.stale_replies();
+        end
     }
 
     fn session_loop(
