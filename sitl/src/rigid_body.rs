@@ -22,7 +22,7 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector2, Vector3};
 
-use crate::environment::{ContactState, GroundContact};
+use crate::environment::{ContactForces, ContactState, GroundContact};
 
 /// Kinematic state of the vehicle (what tests may set and truth reports).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,6 +66,8 @@ pub struct BodyParams {
     pub angular_damping_nm_s: f64,
     /// Ground contact.
     pub ground: GroundContact,
+    /// The products of inertia are zero (the two tensors are applied element-wise).
+    pub inertia_diagonal: bool,
 }
 
 /// Actuator-dependent inputs held constant over one step.
@@ -135,29 +137,67 @@ impl X {
     }
 }
 
+/// Rotation matrix of the (not necessarily unit) quaternion q: R(q/|q|), computed as the
+/// quadratic form of q over |q|² (one division, no square root; RK4 stages are off unit norm by
+/// O(dt²)).
+#[inline]
+fn rotation_of(q: &Quaternion<f64>) -> Matrix3<f64> {
+    let (w, x, y, z) = (q.w, q.i, q.j, q.k);
+    let (ww, xx, yy, zz) = (w * w, x * x, y * y, z * z);
+    let s = 1.0 / (ww + xx + yy + zz);
+    let s2 = 2.0 * s;
+    let (xy, xz, yz, wx, wy, wz) = (x * y, x * z, y * z, w * x, w * y, w * z);
+    Matrix3::new(
+        (ww + xx - yy - zz) * s,
+        (xy - wz) * s2,
+        (xz + wy) * s2,
+        (xy + wz) * s2,
+        (ww - xx + yy - zz) * s,
+        (yz - wx) * s2,
+        (xz - wy) * s2,
+        (yz + wx) * s2,
+        (ww - xx - yy + zz) * s,
+    )
+}
+
+/// `m v` for the inertia tensor or its inverse: element-wise when the products of inertia are
+/// zero (the off-diagonal terms are exact zeros then, so this is the same value).
+#[inline]
+fn inertia_mul(m: &Matrix3<f64>, diagonal: bool, v: &Vector3<f64>) -> Vector3<f64> {
+    if diagonal {
+        Vector3::new(m[(0, 0)] * v.x, m[(1, 1)] * v.y, m[(2, 2)] * v.z)
+    } else {
+        m * v
+    }
+}
+
 #[inline]
 fn derivative(bp: &BodyParams, u: &StepInputs, x: &X) -> D {
-    let qn = UnitQuaternion::new_normalize(x.q);
-    let r = qn.to_rotation_matrix();
-    let r = r.matrix();
+    let r = rotation_of(&x.q);
     let w = x.w;
-    let omega_ned = r * w;
-    // Drag through the cage centre, world frame (still air).
-    let mut ext_ned = x.v * (-bp.drag_k_kg_m * x.v.norm());
-    let st = ContactState {
-        slip_ne_m: x.s,
-        twist_ned_rad: x.tw,
-    };
-    let contact = bp.ground.forces(&x.p, &x.v, &omega_ned, &st);
-    ext_ned += contact.force_ned;
     let rt = r.transpose();
-    let f_b = u.force_frd + rt * ext_ned;
+    // Drag through the cage centre, world frame (still air).
+    let drag_ned = x.v * (-bp.drag_k_kg_m * x.v.norm());
+    let mut f_b = u.force_frd + rt * drag_ned;
+    let mut m_o = u.torque_frd - w.cross(&u.rotor_momentum_frd) - w * bp.angular_damping_nm_s;
+    // Airborne (the usual case) the contact has no force, torque or spring rates.
+    let contact = if bp.ground.touching(&x.p) {
+        let st = ContactState {
+            slip_ne_m: x.s,
+            twist_ned_rad: x.tw,
+        };
+        let c = bp.ground.forces(&x.p, &x.v, &(r * w), &st);
+        f_b += rt * c.force_ned;
+        m_o += rt * c.torque_ned;
+        c
+    } else {
+        ContactForces::NONE
+    };
     let c = u.cog_frd_m;
-    let m_o = u.torque_frd - w.cross(&u.rotor_momentum_frd) - w * bp.angular_damping_nm_s
-        + rt * contact.torque_ned;
     let m_cg = m_o - c.cross(&f_b);
-    let jw = bp.inertia_kg_m2 * w;
-    let w_dot = bp.inertia_inv * (m_cg - w.cross(&jw));
+    let diag = bp.inertia_diagonal;
+    let jw = inertia_mul(&bp.inertia_kg_m2, diag, &w);
+    let w_dot = inertia_mul(&bp.inertia_inv, diag, &(m_cg - w.cross(&jw)));
     let sf = f_b / bp.mass_kg - w_dot.cross(&c) - w.cross(&w.cross(&c));
     let mut a = r * sf;
     a.z += bp.gravity_m_s2;

@@ -20,8 +20,11 @@ pub struct ThrustCurve {
     model: ThrustModel,
     table_rpm: Vec<f64>,
     table_thrust_n: Vec<f64>,
-    /// Table spacing [RPM] if uniform (direct indexing instead of a search).
-    uniform_step_rpm: Option<f64>,
+    /// 1 / table spacing [1/RPM] if uniform (direct indexing instead of a search).
+    uniform_inv_step: Option<f64>,
+    /// Each table segment as (start [RPM], thrust there [N], slope [N/RPM]): six lookups per
+    /// physics step, so one bounds check and no division each.
+    segments: Vec<(f64, f64, f64)>,
     quad_a: f64,
     quad_b: f64,
     max_thrust_n: f64,
@@ -44,11 +47,17 @@ impl ThrustCurve {
                     (r - step * k as f64).abs() <= 1e-9 * table_rpm[table_rpm.len() - 1]
                 })
             });
+        let segments = table_rpm
+            .windows(2)
+            .zip(table_thrust_n.windows(2))
+            .map(|(x, y)| (x[0], y[0], (y[1] - y[0]) / (x[1] - x[0])))
+            .collect();
         Self {
             model: cfg.thrust_model,
             table_rpm,
             table_thrust_n,
-            uniform_step_rpm,
+            uniform_inv_step: uniform_step_rpm.map(|s| 1.0 / s),
+            segments,
             quad_a: cfg.quadratic_a_n_per_rpm2,
             quad_b: cfg.quadratic_b_n_per_rpm,
             max_thrust_n: cfg.max_thrust_n,
@@ -95,15 +104,18 @@ impl ThrustCurve {
         if rpm >= xs[n - 1] {
             return ys[n - 1];
         }
-        let k = match self.uniform_step_rpm {
-            Some(step) => ((rpm / step) as usize).min(n - 2),
+        let k = match self.uniform_inv_step {
+            // Rounding may put a point on a segment end into the neighbour: same value.
+            Some(inv) => ((rpm * inv) as usize).min(n - 2),
             None => xs
                 .partition_point(|x| *x <= rpm)
                 .saturating_sub(1)
                 .min(n - 2),
         };
-        let (x0, x1, y0, y1) = (xs[k], xs[k + 1], ys[k], ys[k + 1]);
-        y0 + (y1 - y0) * (rpm - x0) / (x1 - x0)
+        match self.segments.get(k) {
+            Some(&(x0, y0, slope)) => y0 + slope * (rpm - x0),
+            None => ys[n - 1],
+        }
     }
 
     /// Smallest rotor speed [RPM] giving `thrust_n` (inverse curve; clamps to [0, max]).

@@ -307,12 +307,11 @@ impl Allocator {
         let mut ref_rad = [0.0; ROTORS];
         let mut out_mask = self.failed_mask();
         for (i, s) in self.shafts.iter_mut().enumerate() {
-            s.predicted_rad = servo.step(s.predicted_rad, s.cmd_rad, dt);
-            if let Some(m) = measured_shaft_rad
-                && m[i].is_finite()
-            {
-                s.predicted_rad = m[i].clamp(-servo.travel_rad, servo.travel_rad);
-            }
+            // The servo model (an `exp` per shaft) only runs when there is no measurement.
+            s.predicted_rad = match measured_shaft_rad.map(|m| m[i]).filter(|a| a.is_finite()) {
+                Some(a) => a.clamp(-servo.travel_rad, servo.travel_rad),
+                None => servo.step(s.predicted_rad, s.cmd_rad, dt),
+            };
             ref_rad[i] = s.predicted_rad;
             s.phase_time_s += dt;
             if s.phase == Phase::FadeOut

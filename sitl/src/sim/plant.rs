@@ -13,6 +13,8 @@
 //! c = c_0 + (m_motor h / m) Σ (n_i(δ_i) − e1_i)   (motor CoG h above each shaft axis, along n_i)
 //! ```
 
+mod trig;
+
 use nalgebra::{Matrix3, Vector3};
 
 use crate::airframe::Airframe;
@@ -50,6 +52,66 @@ pub(crate) struct Plant {
     pub last: StepOutputs,
     pub on_ground: bool,
     pub rotor_failed: [bool; ROTORS],
+    /// (e1, e2) of each rotor as signed unit axes, when they are (the Air-Ball geometry).
+    axes: Option<[(Axis, Axis); ROTORS]>,
+}
+
+/// A signed coordinate axis: index 0..3 (x, y, z) and sign ±1.
+type Axis = (usize, f64);
+
+/// `v` as a signed coordinate axis, if it is exactly one.
+fn as_axis(v: &Vector3<f64>) -> Option<Axis> {
+    let k = v.iamax();
+    let sign = v[k];
+    (sign.abs() == 1.0 && (0..3).all(|j| j == k || v[j] == 0.0)).then_some((k, sign))
+}
+
+/// Rotor sums of one step, as coefficients of each rotor's e1 and e2: a quantity
+/// `x = α e1 + β e2` (the thrust direction n = cos δ e1 + sin δ e2 and a × n = cos δ e2 −
+/// sin δ e1 both are) needs only its two coefficients per rotor.
+#[derive(Clone, Copy, Default)]
+struct RotorSums {
+    force: [f64; 3],
+    torque: [f64; 3],
+    momentum: [f64; 3],
+    dir: [f64; 3],
+}
+
+impl RotorSums {
+    /// Add `k1 e1 + k2 e2` for the four sums ([force, torque, momentum, dir] coefficients).
+    #[inline]
+    fn add_axes(&mut self, (i1, s1): Axis, (i2, s2): Axis, k1: [f64; 4], k2: [f64; 4]) {
+        for (sum, (a, b)) in [
+            &mut self.force,
+            &mut self.torque,
+            &mut self.momentum,
+            &mut self.dir,
+        ]
+        .into_iter()
+        .zip(k1.into_iter().zip(k2))
+        {
+            sum[i1] += s1 * a;
+            sum[i2] += s2 * b;
+        }
+    }
+
+    /// The same for general e1, e2.
+    #[inline]
+    fn add_vectors(&mut self, e1: &Vector3<f64>, e2: &Vector3<f64>, k1: [f64; 4], k2: [f64; 4]) {
+        for (sum, (a, b)) in [
+            &mut self.force,
+            &mut self.torque,
+            &mut self.momentum,
+            &mut self.dir,
+        ]
+        .into_iter()
+        .zip(k1.into_iter().zip(k2))
+        {
+            for j in 0..3 {
+                sum[j] += e1[j] * a + e2[j] * b;
+            }
+        }
+    }
 }
 
 impl Plant {
@@ -67,6 +129,7 @@ impl Plant {
             drag_k_kg_m: 0.5 * a.environment.air_density_kg_m3 * a.aero.drag_cda_m2,
             angular_damping_nm_s: a.aero.angular_damping_nm_s,
             ground,
+            inertia_diagonal: a.body.inertia_products_kg_m2 == [0.0; 3],
         };
         let cog0 = Vector3::from(a.body.cog_offset_at_zero_shaft_frd_m);
         let mut plant = Self {
@@ -95,7 +158,15 @@ impl Plant {
             },
             on_ground: false,
             rotor_failed: [false; ROTORS],
+            axes: None,
         };
+        let axes: Vec<(Axis, Axis)> = plant
+            .geometry
+            .rotors
+            .iter()
+            .filter_map(|r| Some((as_axis(&r.e1_frd)?, as_axis(&r.e2_frd)?)))
+            .collect();
+        plant.axes = <[(Axis, Axis); ROTORS]>::try_from(axes).ok();
         plant.reset();
         Some(plant)
     }
@@ -197,27 +268,34 @@ impl Plant {
         self.servo_dyn.step(&mut self.servos, cmd_shaft_rad);
         self.rotor_lag.step(&mut self.rotors, &cmd, &self.curve);
 
-        let mut force = Vector3::zeros();
-        let mut torque = Vector3::zeros();
-        let mut momentum = Vector3::zeros();
-        let mut dir_sum = Vector3::zeros();
+        let mut sums = RotorSums::default();
         let jr = self.rotor_inertia;
         for i in 0..ROTORS {
             let g = &self.geometry.rotors[i];
             let f = 0.5 * (f0[i] + self.rotors.thrust_n[i]);
             let delta = 0.5 * (d0[i] + self.servos.angle_rad[i]);
-            let (s, c) = delta.sin_cos();
-            let n = g.thrust_dir_frd(c, s);
-            let axn = g.arm_cross_dir_frd(c, s);
+            // Six of these per step: the inlined kernel is ~3× cheaper than libm's call.
+            let (s, c) = trig::sin_cos(delta);
             let w = 0.5 * (rpm0[i] + self.rotors.rpm[i]) * RPM_TO_RAD_S * g.spin;
             let w_dot = self.rotors.rpm_dot[i] * RPM_TO_RAD_S * g.spin;
-            force += n * f;
-            torque += axn * (f * self.geometry.arm_length_m - jr * w * self.servos.rate_rad_s[i])
-                - n * (g.spin * self.kappa_m * f + jr * w_dot);
-            momentum += n * (jr * w);
-            dir_sum += n - g.e1_frd;
+            // force += f n; torque += (f d − J_r ω δ̇) a × n − (s κ f + J_r ω̇) n;
+            // momentum += J_r ω n; dir += n − e1 — in e1, e2 coefficients.
+            let lever = f * self.geometry.arm_length_m - jr * w * self.servos.rate_rad_s[i];
+            let along = g.spin * self.kappa_m * f + jr * w_dot;
+            let h = jr * w;
+            let k1 = [f * c, -lever * s - along * c, h * c, c - 1.0];
+            let k2 = [f * s, lever * c - along * s, h * s, s];
+            match &self.axes {
+                Some(axes) => sums.add_axes(axes[i].0, axes[i].1, k1, k2),
+                None => sums.add_vectors(&g.e1_frd, &g.e2_frd, k1, k2),
+            }
         }
-        self.cog_frd_m = self.cog0_frd_m + dir_sum * self.cog_per_dir_m;
+        self.cog_frd_m = self.cog0_frd_m + Vector3::from(sums.dir) * self.cog_per_dir_m;
+        let (force, torque, momentum) = (
+            Vector3::from(sums.force),
+            Vector3::from(sums.torque),
+            Vector3::from(sums.momentum),
+        );
         let inputs = StepInputs {
             force_frd: force,
             torque_frd: torque,
@@ -232,5 +310,34 @@ impl Plant {
             self.last.normal_n,
         );
         self.on_ground = ground.touching(&self.state.kin.p_ned);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_aligned_rotor_sums_equal_the_general_ones() {
+        let a = Airframe::default();
+        let mut sparse = Plant::new(&a, 1e-3).expect("plant");
+        assert!(sparse.axes.is_some(), "Air-Ball's e1, e2 are coordinate axes");
+        sparse.set_kinematics(&VehicleState::at_rest(Vector3::new(0.0, 0.0, -5.0)));
+        let mut general = sparse.clone();
+        general.axes = None;
+        let rpm = [4000.0, 4100.0, 3900.0, 4200.0, 1500.0, 2500.0];
+        for k in 0..400 {
+            // Shafts swinging both ways at the rate limit, rotors 5-6 spinning too.
+            let phase = if (k / 100) % 2 == 0 { 1.0 } else { -1.0 };
+            let shafts = [0.7, -0.4, 1.9, -2.5, 3.0, -1.2].map(|x: f64| x * phase);
+            sparse.step(&rpm, &shafts);
+            general.step(&rpm, &shafts);
+        }
+        let (s, g) = (sparse.state.kin, general.state.kin);
+        assert!((s.p_ned - g.p_ned).norm() < 1e-12, "{:?} {:?}", s.p_ned, g.p_ned);
+        assert!((s.omega_frd - g.omega_frd).norm() < 1e-12);
+        assert!(s.q_ned_frd.angle_to(&g.q_ned_frd) < 1e-12);
+        assert!((sparse.cog_frd_m - general.cog_frd_m).norm() < 1e-15);
+        assert!(s.omega_frd.norm() > 0.1, "the test moved the vehicle");
     }
 }
