@@ -547,11 +547,6 @@ def test_bad_commands_answered_once_never_obeyed(stack, vehicle, truth):
 
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (reported; commander/guidance take-off target): NAV_TAKEOFF in flight with an AMSL "
-    "altitude far below the ground (p7 = −1e9) is ACCEPTED and the vehicle descends to 0.5 m "
-    "above the ground; PX4 clamps a take-off target below the current altitude to the current "
-    "altitude (mavlink_compat.md §4.2)"))
 def test_takeoff_below_the_ground_in_flight_does_not_descend(stack, vehicle, truth):
     v = vehicle
     gcs.takeoff_to_hover(v, truth)

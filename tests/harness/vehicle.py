@@ -33,6 +33,7 @@ class Vehicle:
             source_system=source_system, source_component=source_component)
         self.mav = self.conn.mav
         self.time_boot_ms = 0
+        self.texts = []  # every STATUSTEXT seen, in order
         self.last = {}
 
     def close(self):
@@ -56,6 +57,8 @@ class Vehicle:
         if t is not None and m.get_type() != "AIRBALL_POSE_SETPOINT":
             self.time_boot_ms = max(self.time_boot_ms, t)
         self.last[m.get_type()] = m
+        if m.get_type() == "STATUSTEXT":
+            self.texts.append(m.text)
 
     def pump(self, timeout=0.0):
         """Drain everything waiting."""

@@ -76,7 +76,8 @@ impl GcsCore {
     /// Queue the loop-health report when it is due.
     pub(super) fn health_tick(&mut self, now_us: u64) {
         let every = self.cfg.health_interval_us;
-        if every == 0 || now_us < self.health_due_us {
+        // A due time more than one interval ahead means the clock went back (restarted plant).
+        if every == 0 || (now_us < self.health_due_us && self.health_due_us <= now_us + every) {
             return;
         }
         self.health_due_us = now_us.saturating_add(every);

@@ -181,6 +181,12 @@ impl StreamTable {
         due.clear();
         for s in &mut self.streams {
             let Some(iv) = s.interval_us else { continue };
+            if s.next_due_us > now_us.saturating_add(iv) {
+                // Due more than one interval ahead: the clock went back (a restarted plant
+                // restarts the vehicle clock); send now rather than fall silent until it
+                // passes the old time.
+                s.next_due_us = now_us;
+            }
             if now_us >= s.next_due_us {
                 due.push(s.id);
                 let next = s.next_due_us.saturating_add(iv);
@@ -208,6 +214,14 @@ mod tests {
             now += step;
         }
         n
+    }
+
+    #[test]
+    fn streams_go_on_when_the_clock_goes_back() {
+        let mut t = StreamTable::new(LinkKind::Gcs);
+        assert_eq!(count(&mut t, id::HEARTBEAT, 0, 100_000_000, 4_000), 100);
+        // A restarted plant: the clock starts again from 0; 1 Hz at once, not after 100 s.
+        assert_eq!(count(&mut t, id::HEARTBEAT, 0, 5_000_000, 4_000), 5);
     }
 
     #[test]

@@ -216,7 +216,11 @@ impl ParamProtocol {
         let n = self.store.len();
         let mut i = 0;
         while i < self.streams.len() {
-            let s = self.streams[i];
+            let mut s = self.streams[i];
+            if s.next_due_us > now_us.saturating_add(self.cfg.interval_us) {
+                // The clock went back (restarted plant): go on now, do not stall the list.
+                s.next_due_us = now_us;
+            }
             if now_us >= s.next_due_us {
                 let end = (s.next_index + self.cfg.burst.max(1)).min(n);
                 for index in s.next_index..end {

@@ -352,8 +352,20 @@ impl PlantLink {
     /// Reopen the transport from the spec (TCP: retry until the connect timeout) and say hello
     /// again. Buffered partial frames are discarded.
     pub fn reconnect(&mut self) -> Result<(), PlantError> {
+        self.reopen(self.cfg.open_options())
+    }
+
+    /// One reconnection attempt that does not wait for the simulator to listen, for a caller
+    /// that keeps serving its ground stations between attempts.
+    pub fn try_reconnect(&mut self) -> Result<(), PlantError> {
+        let mut opts = self.cfg.open_options();
+        opts.connect_timeout = Some(std::time::Duration::ZERO);
+        self.reopen(opts)
+    }
+
+    fn reopen(&mut self, opts: transport::OpenOptions) -> Result<(), PlantError> {
         let spec = self.spec.clone().ok_or(PlantError::NotReconnectable)?;
-        let (r, w) = transport::open(&spec, &self.cfg.open_options())?;
+        let (r, w) = transport::open(&spec, &opts)?;
         self.reader = MavlinkReader::with_capacity(READ_BUFFER, r);
         self.writer = BufWriter::with_capacity(WRITE_BUFFER, w);
         self.pending = Pending::default();

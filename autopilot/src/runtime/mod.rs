@@ -363,7 +363,13 @@ pub struct RunStats {
     pub wall_s: f64,
 }
 
-/// The lockstep loop until `stop()` says so. Plant loss disarms and reconnects.
+/// Between reconnection attempts while the plant is down.
+const PLANT_RETRY: Duration = Duration::from_millis(200);
+/// Link poll period while the plant is down (PX4's mavlink module runs at about this rate).
+const PLANT_DOWN_POLL: Duration = Duration::from_millis(10);
+
+/// The lockstep loop until `stop()` says so. Plant loss disarms, keeps the links served on the
+/// wall clock and reconnects.
 pub fn run(
     runtime: &mut Runtime,
     links: &mut GcsServer,
@@ -403,14 +409,24 @@ pub fn run(
                 eprintln!("airball-autopilot: plant link lost ({e}); disarming and reconnecting");
                 runtime.vehicle.plant_lost();
                 runtime.say(Severity::Critical, "Plant link lost");
+                // No plant, no plant clock: the vehicle clock runs on the wall clock from the
+                // last frame's time, so the ground station is still served (heartbeats showing
+                // the vehicle disarmed, parameters, the text above) while it reconnects.
+                let lost_at = Instant::now();
+                let mut next_try = lost_at;
                 while !stop() {
-                    match plant.reconnect() {
-                        Ok(()) => break,
-                        Err(e) => {
-                            eprintln!("airball-autopilot: reconnect failed: {e}");
-                            std::thread::sleep(Duration::from_millis(200));
+                    let now_us = stats.sim_time_us + lost_at.elapsed().as_micros() as u64;
+                    links.poll(now_us, runtime);
+                    if Instant::now() >= next_try {
+                        match plant.try_reconnect() {
+                            Ok(()) => break,
+                            Err(e) => {
+                                eprintln!("airball-autopilot: reconnect failed: {e}");
+                                next_try = Instant::now() + PLANT_RETRY;
+                            }
                         }
                     }
+                    std::thread::sleep(PLANT_DOWN_POLL);
                 }
             }
         }
