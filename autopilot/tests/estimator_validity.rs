@@ -227,7 +227,10 @@ fn a_late_mocap_stream_not_gps_gives_the_first_valid_position_on_the_ground() {
         |t| if t < 0.3 { Feed::NO_MOCAP } else { Feed::ALL },
         3.0,
     );
-    println!("mocap from 0.3 s: position valid at {t:.3} s, {:.2} mm off", err * 1e3);
+    println!(
+        "mocap from 0.3 s: position valid at {t:.3} s, {:.2} mm off",
+        err * 1e3
+    );
     assert!(t < 0.4 && err < 0.005, "t {t}, error {err} m");
     assert_eq!(rig.est.counters().gps_fused, 0);
 }
