@@ -38,6 +38,8 @@ struct Run {
     sitl_summary: String,
     gate_held_s: f64,
     gate_escapes: u64,
+    /// CPU time of `airball fly` and its children (all three processes) [s].
+    cpu_s: f64,
 }
 
 struct Options {
@@ -78,6 +80,22 @@ fn number_before(text: &str, key: &str) -> Option<f64> {
     text[..i].split_whitespace().last()?.parse().ok()
 }
 
+/// CPU time [s] of this process's waited-for children so far: `cutime + cstime` of
+/// `/proc/self/stat` (fields 16 and 17, after the parenthesised command name), in clock ticks
+/// of USER_HZ = 100 (the value on every mainstream Linux configuration). 0 where unreadable.
+fn children_cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return 0.0;
+    };
+    // After the name: state is field 3, so cutime (16) and cstime (17) are at 13 and 14.
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(13) + ticks(14)) / 100.0
+}
+
 fn fly(o: &Options, k: usize) -> Run {
     let bin = Path::new(AIRBALL).parent().unwrap().to_path_buf();
     for name in ["airball-sitl", "airball-autopilot"] {
@@ -90,6 +108,7 @@ fn fly(o: &Options, k: usize) -> Run {
     let out = std::env::temp_dir().join(format!("airball-bench-e2e-{}-{k}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let gcs = format!("127.0.0.1:{}", 14450 + o.instance);
+    let cpu0 = children_cpu_s();
     let t = Instant::now();
     let status = Command::new(AIRBALL)
         .arg("fly")
@@ -103,6 +122,7 @@ fn fly(o: &Options, k: usize) -> Run {
         .output()
         .unwrap();
     let process_wall_s = t.elapsed().as_secs_f64();
+    let cpu_s = children_cpu_s() - cpu0;
     if !status.status.success() {
         eprintln!(
             "run {k}: airball fly exited {:?}\n{}",
@@ -131,6 +151,7 @@ fn fly(o: &Options, k: usize) -> Run {
         gate_held_s: run["gate_held_wall_s"].as_f64().unwrap_or(0.0),
         gate_escapes: run["gate_escapes"].as_u64().unwrap_or(0),
         sitl_summary: summary,
+        cpu_s,
     };
     if !o.keep {
         let _ = std::fs::remove_dir_all(&out);
@@ -169,7 +190,8 @@ fn main() {
         println!(
             "run {k}: {} mission {:.1} s sim in {:.2} s wall = {:.0}× real time \
              ({:.1} µs wall per exchange at 250 Hz; whole run {:.1} s incl. start, take-off, \
-             landing, report; {} exchanges in all); gate held {:.3} s, escapes {}",
+             landing, report; {} exchanges in all, {:.2} s CPU of the three processes = \
+             {:.1} µs per exchange); gate held {:.3} s, escapes {}",
             if r.pass { "PASS" } else { "FAIL" },
             r.mission_sim_s,
             r.mission_wall_s,
@@ -177,6 +199,8 @@ fn main() {
             per_exchange_us,
             r.process_wall_s,
             r.exchanges,
+            r.cpu_s,
+            r.cpu_s * 1e6 / (r.exchanges.max(1) as f64),
             r.gate_held_s,
             r.gate_escapes
         );
