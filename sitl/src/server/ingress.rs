@@ -78,7 +78,8 @@ impl HilIngress<'_> {
             MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_INJECT_FAILURE => {
                 // Fault injection (crate::faults), as PX4's simulator takes it on this link.
                 let result = sim.inject_failure(c.param1, c.param2, c.param3);
-                self.out.push(&messages::command_ack(c.command, result, from));
+                self.out
+                    .push(&messages::command_ack(c.command, result, from));
                 None
             }
             MavMessage::COMMAND_LONG(c) => {

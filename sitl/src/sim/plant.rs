@@ -321,7 +321,10 @@ mod tests {
     fn axis_aligned_rotor_sums_equal_the_general_ones() {
         let a = Airframe::default();
         let mut sparse = Plant::new(&a, 1e-3).expect("plant");
-        assert!(sparse.axes.is_some(), "Air-Ball's e1, e2 are coordinate axes");
+        assert!(
+            sparse.axes.is_some(),
+            "Air-Ball's e1, e2 are coordinate axes"
+        );
         sparse.set_kinematics(&VehicleState::at_rest(Vector3::new(0.0, 0.0, -5.0)));
         let mut general = sparse.clone();
         general.axes = None;
@@ -334,7 +337,12 @@ mod tests {
             general.step(&rpm, &shafts);
         }
         let (s, g) = (sparse.state.kin, general.state.kin);
-        assert!((s.p_ned - g.p_ned).norm() < 1e-12, "{:?} {:?}", s.p_ned, g.p_ned);
+        assert!(
+            (s.p_ned - g.p_ned).norm() < 1e-12,
+            "{:?} {:?}",
+            s.p_ned,
+            g.p_ned
+        );
         assert!((s.omega_frd - g.omega_frd).norm() < 1e-12);
         assert!(s.q_ned_frd.angle_to(&g.q_ned_frd) < 1e-12);
         assert!((sparse.cog_frd_m - general.cog_frd_m).norm() < 1e-15);
