@@ -57,7 +57,7 @@ fn report(name: &str, mission: &Mission) {
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("inproc");
-    g.sample_size(10).measurement_time(Duration::from_secs(10));
+    g.sample_size(10).measurement_time(Duration::from_secs(5));
     for name in ["hover", "pitch_85", "flips_x"] {
         let mission = maneuver(&format!("{name}.toml"));
         report(name, &mission);
@@ -71,7 +71,9 @@ fn bench(c: &mut Criterion) {
     }
     g.finish();
 
-    // A rig hovering on its own: arm in offboard holding the resting pose raised by 3 m.
+    // A rig hovering on its own: stream a hold 1 m above the resting pose, OFFBOARD and arm as
+    // soon as the estimate allows (retried every 0.5 s), then let it climb and settle. (The
+    // pose setpoint is flown as given, unshaped: a 1 m step is gentle, a 3 m one saturates.)
     let mut rig = match Rig::new(
         Airframe::default(),
         7,
@@ -80,20 +82,42 @@ fn bench(c: &mut Criterion) {
         Ok(r) => r,
         Err(e) => panic!("rig: {e}"),
     };
-    for _ in 0..1000 {
+    let mut hold = None;
+    for k in 0..10_000u32 {
+        let e = rig.vehicle.status().estimate;
+        let now = rig.now_us();
+        if hold.is_none() && e.attitude_valid && e.position_valid {
+            let mut h = autopilot::types::PoseReference::hold(e.p_ned, e.q_ned_frd);
+            h.p_ned.z -= 1.0;
+            hold = Some(h);
+        }
+        // A ground station's heartbeat, or the link-loss failsafe lands the vehicle.
+        rig.vehicle.gcs_heartbeat(now);
+        if let Some(h) = hold {
+            rig.vehicle.set_pose_target(now, h);
+            if !rig.vehicle.armed() && k % 125 == 0 {
+                let _ = rig.vehicle.request(
+                    now,
+                    autopilot::commander::Request::SetMode(
+                        autopilot::commander::FlightMode::Offboard,
+                    ),
+                );
+                let _ = rig
+                    .vehicle
+                    .request(now, autopilot::commander::Request::Arm { force: false });
+            }
+        }
         rig.tick();
     }
-    let e = rig.vehicle.status().estimate;
-    let mut hold = autopilot::types::PoseReference::hold(e.p_ned, e.q_ned_frd);
-    hold.p_ned.z -= 3.0;
-    let now = rig.now_us();
-    let _ = rig.vehicle.request(
-        now,
-        autopilot::commander::Request::SetMode(autopilot::commander::FlightMode::Offboard),
+    let Some(hold) = hold else {
+        panic!("no valid estimate for the tick benches");
+    };
+    assert!(rig.vehicle.armed(), "the tick benches need a flying rig");
+    println!(
+        "tick benches: rig at {:.2} m, mode {:?}",
+        -rig.sim.truth().p_ned.z,
+        rig.vehicle.mode()
     );
-    let _ = rig
-        .vehicle
-        .request(now, autopilot::commander::Request::Arm { force: false });
     // Both benches fly whole ticks (so the vehicle keeps hovering) and time one half each.
     let mut g = c.benchmark_group("inproc/tick");
     g.bench_function("advance: 4 physics steps + sensor sample", |b| {
@@ -101,6 +125,7 @@ fn bench(c: &mut Criterion) {
             let mut spent = Duration::ZERO;
             for _ in 0..iters {
                 let now = rig.now_us();
+                rig.vehicle.gcs_heartbeat(now);
                 rig.vehicle.set_pose_target(now, hold);
                 let t = Instant::now();
                 let frame = black_box(rig.advance());
@@ -117,6 +142,7 @@ fn bench(c: &mut Criterion) {
                 let mut spent = Duration::ZERO;
                 for _ in 0..iters {
                     let now = rig.now_us();
+                    rig.vehicle.gcs_heartbeat(now);
                     rig.vehicle.set_pose_target(now, hold);
                     let frame = rig.advance();
                     let t = Instant::now();
