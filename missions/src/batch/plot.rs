@@ -92,6 +92,7 @@ pub fn write_error_histograms(
             .configure_mesh()
             .x_desc(format!("{name} [{unit}]"))
             .y_desc("runs")
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .light_line_style(WHITE.mix(0.0))
             .draw()
             .map_err(|e| plot_err(path, e))?;
