@@ -4,7 +4,8 @@
 //!
 //! - [`rig`]: the simulator and the vehicle stepped together, one control tick at a time;
 //! - [`flight`]: arming, take-off, the mission's pose-setpoint stream, logging, landing and the
-//!   report's scoring ([`crate::report::summarize`]).
+//!   report's scoring ([`crate::report::summarize`]);
+//! - [`profile`]: wall time per stage of the loop.
 //!
 //! ```no_run
 //! use missions::inproc::{InprocConfig, fly_default};
@@ -15,9 +16,9 @@
 //! ```
 
 pub mod flight;
+pub mod profile;
 pub mod rig;
 
-pub use flight::{
-    InprocConfig, InprocError, InprocOutcome, InprocStats, StageTimes, fly, fly_default,
-};
+pub use flight::{InprocConfig, InprocError, InprocOutcome, InprocStats, fly, fly_default};
+pub use profile::StageTimes;
 pub use rig::{CONTROL_RATE_HZ, PHYSICS_RATE_HZ, Rig, to_inputs};
