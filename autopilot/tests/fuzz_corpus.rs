@@ -69,13 +69,17 @@ fn gcs_corpus_replays_cleanly() {
     let mut total = GcsIngressReport::default();
     for (name, data) in &files {
         let r = run(name, data, gcs_ingress);
+        if !name.contains("/capture_") {
+            // Fuzz-run inputs (`cov_*`) and regressions: the harness's invariants suffice.
+            continue;
+        }
         total.datagrams += r.datagrams;
         total.valid_datagrams += r.valid_datagrams;
         total.sent += r.sent;
         total.rx.frames += r.rx.frames;
         total.rx.ignored += r.rx.ignored;
     }
-    // Real client traffic is mostly valid: the corpus is not a pile of garbage.
+    // The captured client traffic is mostly valid: the seeds are not a pile of garbage.
     assert!(
         total.valid_datagrams * 2 > total.datagrams,
         "corpus mostly valid datagrams: {total:?}"
@@ -87,6 +91,7 @@ fn gcs_corpus_replays_cleanly() {
     // Signed MAVLink 2 frames (pymavlink with a key) are part of the captured traffic.
     let signed = files
         .iter()
+        .filter(|(name, _)| name.contains("/capture_"))
         .flat_map(|(_, d)| split_records(d))
         .filter(|r| matches!(r.data, [0xFD, _, flags, ..] if flags & 1 != 0))
         .count();
@@ -307,7 +312,7 @@ fn gcs_random_mutants_keep_the_invariants() {
         "autopilot_gcs_ingress",
         0xA1B0,
         Duration::from_secs(5),
-        8000,
+        20_000,
         |d| {
             gcs_ingress(d);
         },
@@ -320,7 +325,7 @@ fn plant_random_mutants_keep_the_invariants() {
         "autopilot_plant_decode",
         0xA1B1,
         Duration::from_secs(2),
-        2000,
+        10_000,
         |d| {
             plant_decode(d);
         },

@@ -62,7 +62,7 @@ PROXY = INSTANCE + 1   # the client-facing proxy ports use this instance's port 
 SPEED = 5.0            # sim time per wall time (the pytest stack's speed-up)
 
 HIL_MAX_CHUNKS = 200          # per HIL corpus file
-PLANT_MAX_BYTES = 16 * 1024   # per plant corpus file
+PLANT_MAX_BYTES = 4 * 1024    # per plant corpus file
 
 
 class Recorder:

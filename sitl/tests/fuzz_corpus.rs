@@ -71,12 +71,14 @@ fn hil_corpus_replays_cleanly() {
     let (mut steps, mut frames, mut bad) = (0, 0, 0);
     for (name, data) in &files {
         let r = run(name, data);
-        steps += r.steps;
-        frames += r.frames;
-        bad += r.link.bad_frames();
+        if name.contains("/capture_") {
+            steps += r.steps;
+            frames += r.frames;
+            bad += r.link.bad_frames();
+        }
     }
-    // Captured autopilot traffic: lockstep exchanges, and (apart from regression files)
-    // nothing the parser rejects.
+    // Captured autopilot traffic (the `capture_*` seeds): lockstep exchanges, and nothing
+    // the parser rejects. (The `cov_*` inputs from fuzz runs are anything but clean.)
     assert!(steps > 100, "lockstep steps in the corpus: {steps}");
     assert!(frames > steps, "frames {frames} steps {steps}");
     assert!(bad * 10 < frames, "bad frames {bad} of {frames}");
@@ -240,7 +242,7 @@ fn hil_random_mutants_keep_the_invariants() {
     let mut rng = SmallRng::seed_from_u64(0x51_7100);
     let t0 = Instant::now();
     let mut runs = 0;
-    while runs < 2000 && t0.elapsed() < Duration::from_secs(5) {
+    while runs < 5000 && t0.elapsed() < Duration::from_secs(5) {
         let a = &files[rng.gen_range(0..files.len())].1;
         let b = &files[rng.gen_range(0..files.len())].1;
         let input = mutate(&mut rng, a, b);
