@@ -8,12 +8,12 @@
 //! torn key. A file of the wrong size is reported and signing starts off; it is replaced only
 //! when an operator sets a key again (it holds nothing recoverable). Nothing here prints the key.
 
-use std::fs::{self, File, OpenOptions};
-use std::io::Write;
-use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
+use std::fs;
+use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 
 use super::signing::{KEY_LEN, SecretKey};
+use crate::params::write_atomic_mode;
 
 /// Size of the file [bytes]: key then timestamp.
 pub const FILE_LEN: usize = KEY_LEN + 8;
@@ -127,47 +127,15 @@ pub fn save_file(
     key: Option<&SecretKey>,
     timestamp: u64,
 ) -> Result<(), SigningFileError> {
-    let io = |source| SigningFileError::Io {
-        path: path.to_owned(),
-        source,
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "signing".to_owned());
-    let tmp = dir.join(format!(".{name}.tmp"));
     let mut bytes = [0u8; FILE_LEN];
     if let Some(k) = key {
         bytes[..KEY_LEN].copy_from_slice(k.bytes());
     }
     bytes[KEY_LEN..].copy_from_slice(&timestamp.to_le_bytes());
-    let write = || -> std::io::Result<()> {
-        // A stale temp file from a crash may have other permissions: start afresh.
-        let _ = fs::remove_file(&tmp);
-        let mut f = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .mode(0o600)
-            .open(&tmp)?;
-        f.write_all(&bytes)?;
-        f.sync_all()
-    };
-    if let Err(e) = write() {
-        let _ = fs::remove_file(&tmp);
-        return Err(io(e));
-    }
-    if let Err(e) = fs::rename(&tmp, path) {
-        let _ = fs::remove_file(&tmp);
-        return Err(io(e));
-    }
-    if let Ok(d) = File::open(&dir) {
-        let _ = d.sync_all();
-    }
-    Ok(())
+    write_atomic_mode(path, &bytes, 0o600).map_err(|source| SigningFileError::Io {
+        path: path.to_owned(),
+        source,
+    })
 }
 
 impl SigningStore {

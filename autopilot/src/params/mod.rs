@@ -15,7 +15,7 @@ mod store;
 pub use encode::{decode_set, encode_bytewise, wire_type};
 pub use persist::{
     LoadOutcome, LoadReport, ParamFileError, ParamPersistence, PersistStats, load_file, render,
-    save_file,
+    save_file, write_atomic, write_atomic_mode,
 };
 pub use protocol::{ParamProtocol, ParamStats, ParamStreamConfig, param_name};
 pub use registry::{BASE_PARAMS, ParamDef, ParamKind, params};

@@ -7,8 +7,9 @@
 //! file, because silently overwriting it would lose the parameters it holds (DESIGN §8).
 //! Storing only non-default values lets new default values reach existing installations.
 
-use std::fs::{self, File};
+use std::fs::{self, File, OpenOptions};
 use std::io::Write;
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 
 use super::registry::ParamKind;
@@ -153,9 +154,21 @@ pub fn temp_path(path: &Path) -> PathBuf {
 /// the machine after this returns cannot bring the old content back. A kill inside leaves at
 /// most the temporary file behind, which the next save overwrites.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_mode(path, bytes, 0o666)
+}
+
+/// [`write_atomic`] with the new file created with permission bits `mode` (before the umask),
+/// e.g. 0o600 for a secret. A stale temporary from a killed save is removed first, so it can
+/// neither lend its permissions nor make the exclusive create fail.
+pub fn write_atomic_mode(path: &Path, bytes: &[u8], mode: u32) -> std::io::Result<()> {
     let tmp = temp_path(path);
     let write = || -> std::io::Result<()> {
-        let mut f = File::create(&tmp)?;
+        let _ = fs::remove_file(&tmp);
+        let mut f = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(mode)
+            .open(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()
     };
