@@ -21,6 +21,8 @@ mod generated {
 }
 
 pub use generated::*;
+
+pub mod seal;
 pub use mavlink_core::*;
 
 /// Path of the dialect XML, for tools that generate bindings of their own (pymavlink).

@@ -15,13 +15,14 @@
 //! report instead. Everything is in memory: parameters are not persisted, no socket is opened.
 //!
 //! CRCs: a mutated frame almost never keeps a valid CRC-16, so a record can ask for its frames
-//! to be *sealed* (CRCs recomputed, [`seal_crcs`]) before delivery; that lets the fuzzer reach
+//! to be *sealed* (CRCs recomputed, [`seal_crcs`](mavlink_ext::seal::seal_crcs)) before delivery; that lets the fuzzer reach
 //! the message handlers with mutated payloads, while unsealed records keep exercising the
 //! bad-CRC paths.
 
 use mavlink_ext::airball::{MavMessage, TIMESYNC_DATA};
 use mavlink_ext::error::MessageReadError;
-use mavlink_ext::{MavlinkReader, Message, calculate_crc};
+use mavlink_ext::seal::seal_crcs;
+use mavlink_ext::MavlinkReader;
 
 use super::fake::FakeVehicle;
 use super::outbox::{Dest, LinkId, Outgoing};
@@ -101,40 +102,6 @@ pub fn split_records(mut data: &[u8]) -> Vec<Record<'_>> {
         data = &rest[n..];
     }
     out
-}
-
-/// Recompute, in place, the CRC of every complete MAVLink 1/2 frame found by walking `buf` from
-/// its start (frame after frame; a byte that does not start a complete frame is stepped over).
-/// Ids the dialect does not know get CRC_EXTRA 0, as a sender that knew them would not use.
-pub fn seal_crcs(buf: &mut [u8]) {
-    let mut i = 0;
-    while i < buf.len() {
-        let b = &buf[i..];
-        let (header, trailer, msg_id) = match b {
-            [0xFE, _, _, _, _, id, ..] => (6, 2, u32::from(*id)),
-            [0xFD, _, flags, _, _, _, _, a, b2, c, ..] => {
-                let sig = if flags & 1 != 0 { 13 } else { 0 };
-                (
-                    10,
-                    2 + sig,
-                    u32::from(*a) | u32::from(*b2) << 8 | u32::from(*c) << 16,
-                )
-            }
-            _ => {
-                i += 1;
-                continue;
-            }
-        };
-        let len = usize::from(b[1]);
-        let total = header + len + trailer;
-        if b.len() < total {
-            i += 1;
-            continue;
-        }
-        let crc = calculate_crc(&b[1..header + len], MavMessage::extra_crc(msg_id));
-        buf[i + header + len..i + header + len + 2].copy_from_slice(&crc.to_le_bytes());
-        i += total;
-    }
 }
 
 /// What [`gcs_ingress`] saw (for tests and corpus statistics).
@@ -379,7 +346,7 @@ fn finite3(v: &nalgebra::Vector3<f64>) -> bool {
 }
 
 /// Fuzz harness of the plant link's decoding: `data` is the simulator → autopilot byte stream
-/// (first byte: bit 0 asks for the frames to be sealed, [`seal_crcs`]); every message
+/// (first byte: bit 0 asks for the frames to be sealed, [`seal_crcs`](mavlink_ext::seal::seal_crcs)); every message
 /// `mavlink_core`'s reader finds goes through the [`convert`] function the plant link applies to
 /// it.
 ///

@@ -18,7 +18,8 @@ use mavlink_ext::airball::{
     COMMAND_LONG_DATA, HIL_ACTUATOR_CONTROLS_DATA, HilActuatorControlsFlags, MavCmd, MavMessage,
     MavModeFlag, MavResult,
 };
-use mavlink_ext::{Message, calculate_crc};
+use mavlink_ext::seal::seal_crcs;
+use mavlink_ext::Message;
 
 use super::HilIngress;
 use crate::airframe::Airframe;
@@ -51,7 +52,7 @@ const PROBE_INTERVAL_US: f32 = 20_000.0;
 pub struct Chunk<'a> {
     /// Freewheel control periods to run after the chunk while lockstep has not started (0–3).
     pub freewheel_periods: u8,
-    /// Recompute the CRCs of the frames in the chunk first ([`seal_crcs`]).
+    /// Recompute the CRCs of the frames in the chunk first ([`seal_crcs`](mavlink_ext::seal::seal_crcs)).
     pub seal: bool,
     /// A new connection starts before this chunk (parser cleared, lockstep and the ground-truth
     /// stream reset, as `Server::serve` does).
@@ -107,39 +108,6 @@ pub fn encode_chunks(chunks: &[Chunk<'_>]) -> Vec<u8> {
         }
     }
     out
-}
-
-/// Recompute, in place, the CRC of every complete MAVLink 1/2 frame found by walking `buf`
-/// (frame after frame; a byte that does not start a complete frame is stepped over).
-pub fn seal_crcs(buf: &mut [u8]) {
-    let mut i = 0;
-    while i < buf.len() {
-        let b = &buf[i..];
-        let (header, trailer, msg_id) = match b {
-            [0xFE, _, _, _, _, id, ..] => (6, 2, u32::from(*id)),
-            [0xFD, _, flags, _, _, _, _, a, b2, c, ..] => {
-                let sig = if flags & 1 != 0 { 13 } else { 0 };
-                (
-                    10,
-                    2 + sig,
-                    u32::from(*a) | u32::from(*b2) << 8 | u32::from(*c) << 16,
-                )
-            }
-            _ => {
-                i += 1;
-                continue;
-            }
-        };
-        let len = usize::from(b[1]);
-        let total = header + len + trailer;
-        if b.len() < total {
-            i += 1;
-            continue;
-        }
-        let crc = calculate_crc(&b[1..header + len], MavMessage::extra_crc(msg_id));
-        buf[i + header + len..i + header + len + 2].copy_from_slice(&crc.to_le_bytes());
-        i += total;
-    }
 }
 
 /// What [`fuzz_hil`] saw (tests, corpus statistics).
