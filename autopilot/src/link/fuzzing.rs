@@ -19,10 +19,10 @@
 //! the message handlers with mutated payloads, while unsealed records keep exercising the
 //! bad-CRC paths.
 
+use mavlink_ext::MavlinkReader;
 use mavlink_ext::airball::{MavMessage, TIMESYNC_DATA};
 use mavlink_ext::error::MessageReadError;
 use mavlink_ext::seal::seal_crcs;
-use mavlink_ext::MavlinkReader;
 
 use super::fake::FakeVehicle;
 use super::outbox::{Dest, LinkId, Outgoing};

@@ -226,21 +226,7 @@ impl Server {
             }
             conn.set_nonblocking(false)?;
         }
-        match self.parser.fill_from(&mut conn.stream) {
-            Ok(0) => Ok(false),
-            Ok(_) => Ok(true),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock
-                        | io::ErrorKind::TimedOut
-                        | io::ErrorKind::Interrupted
-                ) =>
-            {
-                Ok(true)
-            }
-            Err(e) => Err(e),
-        }
+        still_open(self.parser.fill_from(&mut conn.stream))
     }
 
     /// Read and dispatch everything available without blocking. `Ok(false)`: end of stream.
@@ -291,21 +277,7 @@ impl Server {
         conn.set_nonblocking(false)?;
         let r = self.parser.fill_from(&mut conn.stream);
         conn.set_nonblocking(true)?;
-        match r {
-            Ok(0) => Ok(false),
-            Ok(_) => Ok(true),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock
-                        | io::ErrorKind::TimedOut
-                        | io::ErrorKind::Interrupted
-                ) =>
-            {
-                Ok(true)
-            }
-            Err(e) => Err(e),
-        }
+        still_open(r)
     }
 
     /// Hand one frame to the link ingress and count its lockstep reply.
@@ -400,5 +372,23 @@ impl Server {
             }
         }
         Ok(())
+    }
+}
+
+/// A read's outcome as "the peer is still there": end of stream is a close; a timeout, an empty
+/// non-blocking read or a signal only means nothing arrived yet.
+fn still_open(r: io::Result<usize>) -> io::Result<bool> {
+    match r {
+        Ok(0) => Ok(false),
+        Ok(_) => Ok(true),
+        Err(e)
+            if matches!(
+                e.kind(),
+                io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
+            ) =>
+        {
+            Ok(true)
+        }
+        Err(e) => Err(e),
     }
 }

@@ -14,12 +14,12 @@
 
 use std::sync::OnceLock;
 
+use mavlink_ext::Message;
 use mavlink_ext::airball::{
     COMMAND_LONG_DATA, HIL_ACTUATOR_CONTROLS_DATA, HilActuatorControlsFlags, MavCmd, MavMessage,
     MavModeFlag, MavResult,
 };
 use mavlink_ext::seal::seal_crcs;
-use mavlink_ext::Message;
 
 use super::HilIngress;
 use crate::airframe::Airframe;
