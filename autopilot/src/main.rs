@@ -68,6 +68,11 @@ struct Args {
     /// Give up if the plant is not reachable within this many seconds (0 = retry forever).
     #[arg(long, default_value_t = 60.0)]
     connect_timeout_s: f64,
+    /// Spin this long [µs] on the simulator link waiting for the next frame before blocking,
+    /// while frames come faster than that (0: always block; spinning pays only with a core
+    /// to spare for each process).
+    #[arg(long, default_value_t = 0)]
+    plant_spin_us: u64,
 }
 
 /// Validated configuration.
@@ -77,6 +82,7 @@ struct Config {
     params: Option<PathBuf>,
     links: LinkConfig,
     connect_timeout: Option<Duration>,
+    plant_spin: Duration,
 }
 
 impl Args {
@@ -118,6 +124,7 @@ impl Args {
             params: self.params,
             links,
             connect_timeout: (t > 0.0).then(|| Duration::from_secs_f64(t)),
+            plant_spin: Duration::from_micros(self.plant_spin_us),
         })
     }
 }
@@ -185,6 +192,7 @@ fn run() -> Result<ExitCode> {
         alt_m: home.alt_m,
     };
     plant_cfg.connect_timeout = cfg.connect_timeout;
+    plant_cfg.spin = cfg.plant_spin;
     println!(
         "airball-autopilot: instance {} system {} plant {:?} gcs {} api {} signing {} (setup link {:?})",
         cfg.instance,

@@ -65,7 +65,8 @@ fn options() -> Options {
             "--mission" => o.mission = args.next().map(PathBuf::from).unwrap_or(o.mission),
             "--instance" => o.instance = args.next().and_then(|v| v.parse().ok()).unwrap_or(79),
             "--keep" => o.keep = true,
-            "--fly" => o.fly_args = args.by_ref().collect(),
+            // `cargo bench` appends `--bench` after our own arguments: not for `airball fly`.
+            "--fly" => o.fly_args = args.by_ref().filter(|a| a != "--bench").collect(),
             // `cargo bench` passes `--bench`; filters are not used here.
             _ => {}
         }

@@ -438,10 +438,10 @@ impl Server {
         self.freewheel_pacer
             .pace(self.sim.time_us() + self.period_us);
         self.advance();
+        self.publish_truth();
     }
 
-    /// Apply the command watchdog, integrate one control period, sample the sensors and send
-    /// ground truth when due.
+    /// Apply the command watchdog, integrate one control period and sample the sensors.
     fn advance(&mut self) -> SensorFrame {
         let now = self.sim.time_us();
         if self.watchdog.expired(now) && self.cmd != ActuatorCommand::default() {
@@ -451,15 +451,21 @@ impl Server {
         for _ in 0..self.substeps {
             self.sim.step();
         }
-        let frame = self.sim.sample_sensors();
+        self.sim.sample_sensors()
+    }
+
+    /// Send ground truth when due (the state [`Self::advance`] left, until the next advance)
+    /// and read the truth socket's fault-injection commands. In the lockstep this runs after
+    /// the frame is on its way, while the autopilot computes.
+    fn publish_truth(&mut self) {
+        let now_us = self.sim.time_us();
         if let Some(truth) = &mut self.truth
-            && truth.due(frame.time_us)
+            && truth.due(now_us)
         {
             truth.send(&self.sim.truth());
             // Fault injection from tests on the truth socket (crate::faults).
             truth.poll_commands(&mut self.sim);
         }
-        frame
     }
 
     /// The command in force as the simulator latched it (sanitised), with its rotor speed

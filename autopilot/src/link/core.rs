@@ -224,6 +224,12 @@ impl GcsCore {
         self.guard.observe_clock(self.snap.unix_time_us);
     }
 
+    /// Take a new snapshot of the vehicle for the telemetry (it has ticked since [`Self::begin`]).
+    pub fn refresh(&mut self, vehicle: &dyn VehicleApi) {
+        self.snap = vehicle.snapshot();
+        self.vehicle_touched = false;
+    }
+
     /// Count a framing error on `link`.
     pub fn frame_error(&mut self, link: LinkId, e: FrameError) {
         let Some(l) = self.links.get_mut(link) else {

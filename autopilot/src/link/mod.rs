@@ -34,6 +34,7 @@ pub mod fuzzing;
 pub mod geo;
 pub mod ingress;
 pub mod outbox;
+mod pace;
 #[cfg(test)]
 mod security_tests;
 mod server;

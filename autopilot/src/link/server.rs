@@ -1,11 +1,12 @@
 //! [`GcsServer`]: the UDP links around the protocol core, polled by the vehicle loop.
 
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use super::core::{CoreConfig, GcsCore};
 use super::ingress::RxBudget;
 use super::outbox::LinkId;
+use super::pace::PaceWatch;
 use super::streams::LinkKind;
 use super::udp::{TxStats, UdpEndpoint, UdpLink};
 use super::vehicle::VehicleApi;
@@ -75,6 +76,10 @@ pub struct GcsServer {
     cfg: LinkConfig,
     core: GcsCore,
     links: Vec<UdpLink>,
+    /// Time spent in the last [`Self::receive`], reported with the next [`Self::transmit`].
+    rx_time: Duration,
+    /// Whether the vehicle clock outruns the wall clock (frames are then coalesced).
+    pace: PaceWatch,
 }
 
 impl GcsServer {
@@ -103,6 +108,8 @@ impl GcsServer {
             cfg,
             core: GcsCore::new(cfg.core, &kinds, params, persistence),
             links,
+            rx_time: Duration::ZERO,
+            pace: PaceWatch::default(),
         })
     }
 
@@ -110,6 +117,36 @@ impl GcsServer {
     /// each frame, then send the replies and the telemetry that is due.
     pub fn poll(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
         let t0 = Instant::now();
+        self.receive_all(now_us, vehicle);
+        self.core.finish(now_us, vehicle);
+        self.flush();
+        self.core.note_poll_time(t0.elapsed());
+    }
+
+    /// The ingress half of [`Self::poll`]: read every socket up to the ingress budget and
+    /// handle each frame (replies are queued). The control loop calls this before its tick and
+    /// [`Self::transmit`] after it has answered the simulator, so that the telemetry's syscalls
+    /// run while the simulator computes the next frame instead of inside the lockstep's
+    /// critical path.
+    pub fn receive(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
+        let t0 = Instant::now();
+        self.receive_all(now_us, vehicle);
+        self.rx_time = t0.elapsed();
+    }
+
+    /// The egress half of [`Self::poll`]: the replies queued by [`Self::receive`] and the
+    /// telemetry due at `now_us`, from the vehicle as it is now (after the tick).
+    pub fn transmit(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
+        let t0 = Instant::now();
+        self.core.refresh(vehicle);
+        self.core.finish(now_us, vehicle);
+        self.flush();
+        self.core
+            .note_poll_time(std::mem::take(&mut self.rx_time) + t0.elapsed());
+    }
+
+    fn receive_all(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
+        self.pace.observe(now_us);
         self.core.begin(vehicle);
         let core = &mut self.core;
         for (i, link) in self.links.iter_mut().enumerate() {
@@ -121,19 +158,25 @@ impl GcsServer {
             }
             link.expire(now_us, self.cfg.peer_timeout_us);
         }
-        self.core.finish(now_us, vehicle);
-        self.flush();
-        self.core.note_poll_time(t0.elapsed());
     }
 
-    /// Send everything queued in the core's outbox (framed and signed by the core).
+    /// Send everything queued in the core's outbox (framed and signed by the core): one
+    /// datagram per frame, or per link and destination while the clock runs unpaced.
     pub fn flush(&mut self) {
         let links = &mut self.links;
+        let coalesce = self.pace.unpaced;
         self.core.drain_frames(|i, frame| {
             if let Some(l) = links.get_mut(i) {
-                l.send_frame(frame);
+                if coalesce {
+                    l.queue_frame(frame);
+                } else {
+                    l.send_frame(frame);
+                }
             }
         });
+        for l in links.iter_mut() {
+            l.send_queued();
+        }
     }
 
     /// At shutdown: send what is queued and save the signing timestamp.

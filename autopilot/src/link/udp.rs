@@ -30,7 +30,7 @@ pub struct UdpEndpoint {
 /// Transmit-side counters of one link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct TxStats {
-    /// Datagrams sent (one frame each, per destination).
+    /// Datagrams sent, per destination (one frame each, or several when coalesced).
     pub datagrams: u64,
     /// Bytes sent.
     pub bytes: u64,
@@ -49,6 +49,10 @@ struct Peer {
 /// Largest number of learned peers per link; the oldest is replaced beyond it.
 const MAX_PEERS: usize = 8;
 
+/// Largest datagram [`UdpLink::queue_frame`] builds [bytes]: the UDP payload of one Ethernet
+/// frame, so that a coalesced datagram never fragments on a real network.
+pub const MAX_BATCH_BYTES: usize = 1472;
+
 /// A bound, non-blocking UDP link.
 #[derive(Debug)]
 pub struct UdpLink {
@@ -56,6 +60,8 @@ pub struct UdpLink {
     remote: SocketAddr,
     peers: Vec<Peer>,
     rx: Vec<u8>,
+    /// Frames queued by [`Self::queue_frame`], sent as one datagram by [`Self::send_queued`].
+    batch: Vec<u8>,
     stats: TxStats,
 }
 
@@ -69,6 +75,7 @@ impl UdpLink {
             remote: ep.remote,
             peers: Vec::new(),
             rx: vec![0; 65_536],
+            batch: Vec::with_capacity(MAX_BATCH_BYTES),
             stats: TxStats::default(),
         })
     }
@@ -163,6 +170,26 @@ impl UdpLink {
             .retain(|p| now_us.saturating_sub(p.last_seen_us) < timeout_us);
     }
 
+    /// Queue one encoded frame for a coalesced datagram (several whole MAVLink frames back to
+    /// back, which every MAVLink parser reads as a byte stream); the queue is sent first when
+    /// the frame would take it past [`MAX_BATCH_BYTES`].
+    pub fn queue_frame(&mut self, frame: &[u8]) {
+        if !self.batch.is_empty() && self.batch.len() + frame.len() > MAX_BATCH_BYTES {
+            self.send_queued();
+        }
+        self.batch.extend_from_slice(frame);
+    }
+
+    /// Send the frames queued by [`Self::queue_frame`] as one datagram per destination.
+    pub fn send_queued(&mut self) {
+        if !self.batch.is_empty() {
+            let batch = std::mem::take(&mut self.batch);
+            self.send_frame(&batch);
+            self.batch = batch;
+            self.batch.clear();
+        }
+    }
+
     /// Send one encoded frame to the default remote and every peer.
     pub fn send_frame(&mut self, frame: &[u8]) {
         let dests = std::iter::once(self.remote).chain(self.peers.iter().map(|p| p.addr));
@@ -239,5 +266,52 @@ mod tests {
             false
         }));
         assert_eq!(got, 1);
+    }
+
+    #[test]
+    fn queued_frames_share_datagrams_up_to_the_mtu_payload() {
+        // Ephemeral ports on 127.0.0.1: the receiver is the link's default remote.
+        let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
+        rx.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        let mut link = UdpLink::bind(UdpEndpoint {
+            bind: "127.0.0.1:0".parse().unwrap(),
+            remote: rx.local_addr().unwrap(),
+        })
+        .unwrap();
+        // 30 "frames" of 100 bytes, each filled with its index: 14 fit in 1472 bytes.
+        for i in 0..30u8 {
+            link.queue_frame(&[i; 100]);
+        }
+        link.send_queued();
+        link.send_queued(); // nothing left: sends nothing
+        let mut buf = [0u8; 4096];
+        let mut sizes = Vec::new();
+        let mut bytes = Vec::new();
+        for _ in 0..3 {
+            let n = rx.recv(&mut buf).unwrap();
+            sizes.push(n);
+            bytes.extend_from_slice(&buf[..n]);
+        }
+        assert_eq!(
+            sizes,
+            vec![1400, 1400, 200],
+            "whole frames, never past the limit"
+        );
+        let order: Vec<u8> = bytes.chunks(100).map(|c| c[0]).collect();
+        assert_eq!(
+            order,
+            (0..30).collect::<Vec<u8>>(),
+            "in queue order, none lost"
+        );
+        rx.set_nonblocking(true).unwrap();
+        assert!(rx.recv(&mut buf).is_err(), "no empty datagram");
+        assert_eq!(link.stats().datagrams, 3);
+        // A frame bigger than the limit goes alone, after what was queued.
+        link.queue_frame(&[1; 10]);
+        link.queue_frame(&[2; 2000]);
+        link.send_queued();
+        rx.set_nonblocking(false).unwrap();
+        assert_eq!(rx.recv(&mut buf).unwrap(), 10);
+        assert_eq!(rx.recv(&mut buf).unwrap(), 2000);
     }
 }

@@ -50,11 +50,11 @@ pub struct PlantLinkConfig {
     /// `recv_frame` returns [`PlantError::Timeout`] after this long without data; `None`
     /// blocks forever. Default 1 s.
     pub recv_timeout: Option<Duration>,
-    /// Spin on non-blocking TCP reads this long before blocking (0 disables). Default 0: on
-    /// two cores shared by the simulator, the autopilot and a ground station, a spin burns the
-    /// core the simulator needs to answer (measured: 20 µs of spin cost ~40 µs of CPU per
-    /// exchange and no speed, `missions/benches/e2e_mavlink.rs`); a lone pair on idle cores
-    /// may gain from a few µs.
+    /// Spin on non-blocking TCP reads this long before blocking (0 disables), adaptively: only
+    /// while the last wait ended within it (`transport`). Default 0: with the simulator, the
+    /// autopilot and a ground station on two cores, spinning sides take the core the others
+    /// need (measured with `missions/benches/e2e_mavlink.rs`: 136× real time blocking, 45×
+    /// with 50 µs spins on both sides); a lone pair on idle cores may gain.
     pub spin: Duration,
     /// Ask the simulator for HIL_STATE_QUATERNION ground truth (not needed to fly). Default off.
     pub request_ground_truth: bool,

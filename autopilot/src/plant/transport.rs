@@ -1,12 +1,11 @@
 //! Byte transports under the plant link: a TCP client socket or a serial port.
 //!
-//! The TCP reader blocks in `read` (bounded by the receive timeout). It can spin on
-//! non-blocking reads for a while first (a lockstep exchange on loopback takes 48–66 µs when
-//! both sides sleep in the kernel and 6–7 µs when the reader spins, DESIGN §8), but that costs
-//! two mode switches per read and a core the simulator may need, so the default is no spin
-//! ([`super::PlantLinkConfig::spin`]). After a spin the socket is switched back to blocking
-//! before the read returns, so the writer (a clone of the same socket) always sees a blocking
-//! socket.
+//! The TCP reader can spin before it blocks. A lockstep exchange on loopback takes 48–66 µs
+//! when both sides sleep in the kernel and 6–7 µs when the reader spins (DESIGN §8): on a
+//! virtual machine most of a round trip is the sleeping side's wake-up. The spin is adaptive,
+//! like an adaptive mutex: the reader spins (non-blocking `recv`, the socket's mode is never
+//! switched) only while the last wait ended within the spin budget, i.e. while the simulator
+//! runs unpaced; when frames come at a paced 4 ms it blocks at once and burns nothing.
 
 use std::io::{self, Read, Write};
 use std::net::TcpStream;
@@ -27,8 +26,10 @@ pub(crate) enum LinkReader {
     Tcp {
         /// The socket (a clone of the writer's).
         stream: TcpStream,
-        /// How long to spin on non-blocking reads before blocking.
+        /// How long to spin on non-blocking reads before blocking (zero: never spin).
         spin: Duration,
+        /// The last wait ended within `spin`: spin first on the next read.
+        spin_next: bool,
     },
     /// A serial port (its timeout is the read timeout).
     Serial(TTYPort),
@@ -46,36 +47,48 @@ impl Read for LinkReader {
     fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         match self {
             Self::Serial(port) => port.read(buf),
-            Self::Tcp { stream, spin } => {
-                if !spin.is_zero() {
-                    stream.set_nonblocking(true)?;
-                    let start = Instant::now();
-                    let got = loop {
-                        match stream.read(buf) {
-                            Ok(n) => break Some(Ok(n)),
-                            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                            Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                                if start.elapsed() >= *spin {
-                                    break None;
-                                }
-                                std::hint::spin_loop();
-                            }
-                            Err(e) => break Some(Err(e)),
-                        }
-                    };
-                    stream.set_nonblocking(false)?;
-                    if let Some(result) = got {
-                        return result;
+            Self::Tcp {
+                stream,
+                spin,
+                spin_next,
+            } => {
+                if *spin_next {
+                    if let Some(got) = spin_read(stream, buf, *spin) {
+                        return got;
                     }
+                    *spin_next = false;
                 }
                 // Blocking read bounded by SO_RCVTIMEO; its expiry shows up as WouldBlock.
+                let start = Instant::now();
                 match stream.read(buf) {
                     Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
                         Err(io::Error::from(io::ErrorKind::TimedOut))
                     }
-                    other => other,
+                    other => {
+                        *spin_next = !spin.is_zero() && start.elapsed() <= *spin;
+                        other
+                    }
                 }
             }
+        }
+    }
+}
+
+/// Non-blocking reads of `stream` for at most `spin`; `None` when nothing came.
+fn spin_read(stream: &TcpStream, buf: &mut [u8], spin: Duration) -> Option<io::Result<usize>> {
+    use nix::sys::socket::{MsgFlags, recv};
+    use std::os::fd::AsRawFd;
+    let start = Instant::now();
+    loop {
+        match recv(stream.as_raw_fd(), buf, MsgFlags::MSG_DONTWAIT) {
+            Ok(n) => return Some(Ok(n)),
+            Err(nix::errno::Errno::EAGAIN | nix::errno::Errno::EINTR) => {
+                if start.elapsed() >= spin {
+                    return None;
+                }
+                std::hint::spin_loop();
+            }
+            Err(e) => return Some(Err(io::Error::from(e))),
         }
     }
 }
@@ -123,6 +136,7 @@ pub(crate) fn tcp_halves(
         LinkReader::Tcp {
             stream: reader,
             spin: opts.spin,
+            spin_next: !opts.spin.is_zero(),
         },
         LinkWriter::Tcp(stream),
     ))
@@ -190,5 +204,77 @@ pub(crate) fn open(
                 reason: e.to_string(),
             })
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::net::TcpListener;
+
+    fn pair(spin: Duration) -> (LinkReader, TcpStream) {
+        // An ephemeral port on 127.0.0.1.
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let client = TcpStream::connect(listener.local_addr().unwrap()).unwrap();
+        let (server, _) = listener.accept().unwrap();
+        let opts = OpenOptions {
+            connect_timeout: None,
+            connect_retry: Duration::from_millis(10),
+            recv_timeout: Some(Duration::from_secs(5)),
+            spin,
+        };
+        let (reader, _writer) = tcp_halves(client, &opts).unwrap();
+        (reader, server)
+    }
+
+    fn spins_next(r: &LinkReader) -> bool {
+        match r {
+            LinkReader::Tcp { spin_next, .. } => *spin_next,
+            LinkReader::Serial(_) => false,
+        }
+    }
+
+    #[test]
+    fn the_reader_spins_only_while_waits_are_short() {
+        let (mut reader, mut peer) = pair(Duration::from_millis(20));
+        let mut buf = [0u8; 16];
+        assert!(spins_next(&reader), "a configured spin starts on");
+        // Data already there: the spin's non-blocking read takes it.
+        peer.write_all(b"abc").unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+        assert_eq!(reader.read(&mut buf).unwrap(), 3);
+        assert_eq!(&buf[..3], b"abc");
+        assert!(spins_next(&reader));
+        // A long wait (paced frames): the spin runs out, the blocking read gets the bytes, and
+        // the next read blocks at once.
+        let late = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(150));
+            peer.write_all(b"late").unwrap();
+            peer
+        });
+        assert_eq!(reader.read(&mut buf).unwrap(), 4);
+        assert_eq!(&buf[..4], b"late");
+        assert!(
+            !spins_next(&reader),
+            "a wait longer than the spin turns it off"
+        );
+        // A short blocking wait turns it back on.
+        let mut peer = late.join().unwrap();
+        peer.write_all(b"x").unwrap();
+        assert_eq!(reader.read(&mut buf).unwrap(), 1);
+        assert!(spins_next(&reader));
+        // End of stream reads as 0 on either path.
+        drop(peer);
+        assert_eq!(reader.read(&mut buf).unwrap(), 0);
+    }
+
+    #[test]
+    fn without_a_spin_the_reader_always_blocks() {
+        let (mut reader, mut peer) = pair(Duration::ZERO);
+        assert!(!spins_next(&reader));
+        peer.write_all(b"ab").unwrap();
+        let mut buf = [0u8; 4];
+        assert_eq!(reader.read(&mut buf).unwrap(), 2);
+        assert!(!spins_next(&reader));
     }
 }

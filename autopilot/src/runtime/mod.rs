@@ -384,11 +384,13 @@ pub fn run(
             Ok(inputs) => {
                 let now_us = inputs.imu.time_us;
                 let t0 = Instant::now();
-                links.poll(now_us, runtime);
+                links.receive(now_us, runtime);
                 let out = runtime.step(now_us, &inputs);
                 if let Err(e) = plant.send_actuators(now_us, &out) {
                     runtime.say(Severity::Error, format!("plant link: {e}"));
                 }
+                // The simulator has its answer: the telemetry goes out while it steps.
+                links.transmit(now_us, runtime);
                 if t0.elapsed() > control_period {
                     runtime.deadline_misses += 1;
                 }

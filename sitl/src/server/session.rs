@@ -322,6 +322,7 @@ impl Server {
             }
             s.sent_at = Some(now);
         }
+        self.publish_truth();
         Ok(())
     }
 
