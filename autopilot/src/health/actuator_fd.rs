@@ -77,6 +77,41 @@ pub struct ActuatorFailureDetector {
     rotor_failed: [bool; ROTORS],
     /// Servos declared stuck.
     servo_stuck: [bool; ROTORS],
+    /// The lag factors of the last tick's dt (it is the same every tick).
+    lags: Lags,
+}
+
+/// The nominal models' per-tick factors for one dt: 12 `exp` per tick otherwise.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Lags {
+    /// The dt [s] they are for (0: none yet).
+    dt_s: f64,
+    /// 1 − e^{−dt/τ_up}, 1 − e^{−dt/τ_down} of the motor.
+    motor_up: f64,
+    motor_down: f64,
+    /// e^{−dt/τ} of the servo.
+    servo_decay: f64,
+    /// The figures they were computed from (τ_up, τ_down, τ_servo).
+    taus: [f64; 3],
+}
+
+impl Lags {
+    fn update(&mut self, motor: &MotorSpec, servo: &ServoSpec, dt_s: f64) {
+        let taus = [motor.tau_up_s, motor.tau_down_s, servo.tau_s];
+        // Bit comparisons: any change of dt or of the figures recomputes.
+        if self.dt_s.to_bits() == dt_s.to_bits()
+            && self.taus.map(f64::to_bits) == taus.map(f64::to_bits)
+        {
+            return;
+        }
+        *self = Self {
+            dt_s,
+            motor_up: 1.0 - (-dt_s / motor.tau_up_s.max(1e-3)).exp(),
+            motor_down: 1.0 - (-dt_s / motor.tau_down_s.max(1e-3)).exp(),
+            servo_decay: (-dt_s / servo.tau_s).exp(),
+            taus,
+        };
+    }
 }
 
 impl ActuatorFailureDetector {
@@ -120,6 +155,8 @@ impl ActuatorFailureDetector {
             return None;
         }
         let dt = dt_s.min(0.1);
+        self.lags.update(motor, servo, dt);
+        let lags = self.lags;
         let mut found = None;
         for i in 0..ROTORS {
             let cmd_rpm = if sent.armed && sent.throttle[i].is_finite() {
@@ -128,12 +165,12 @@ impl ActuatorFailureDetector {
                 0.0
             };
             let exp = self.rpm_expected[i];
-            let tau = if cmd_rpm > exp {
-                motor.tau_up_s
+            let alpha = if cmd_rpm > exp {
+                lags.motor_up
             } else {
-                motor.tau_down_s
+                lags.motor_down
             };
-            self.rpm_expected[i] = exp + (cmd_rpm - exp) * (1.0 - (-dt / tau.max(1e-3)).exp());
+            self.rpm_expected[i] = exp + (cmd_rpm - exp) * alpha;
             let rpm = fb.rpm[i];
             if !cfg.enabled || self.rotor_failed[i] || !rpm.is_finite() {
                 self.motor_timer_s[i] = 0.0;
@@ -162,7 +199,8 @@ impl ActuatorFailureDetector {
                     self.servo_timer_s[i] = 0.0;
                     continue;
                 }
-                let expected_move = servo.step(before, cmd, dt) - before;
+                let expected_move =
+                    servo.step_with_decay(before, cmd, dt, Some(lags.servo_decay)) - before;
                 let progress = if expected_move.abs() < MIN_EXPECTED_MOVE_RAD {
                     1.0
                 } else {

@@ -130,6 +130,19 @@ impl ServoSpec {
     /// The servo runs at the rate limit while |δ_cmd − δ| > δ̇_max·τ and decays exponentially
     /// after that, so the solution is a ramp followed by an exponential (one `exp`).
     pub fn step(&self, angle_rad: f64, cmd_rad: f64, dt_s: f64) -> f64 {
+        self.step_with_decay(angle_rad, cmd_rad, dt_s, None)
+    }
+
+    /// [`ServoSpec::step`] with e^{−dt/τ} given (`decay`, for the same `dt_s`): callers that
+    /// step six servos every tick with one dt compute the `exp` once. The ramp case still
+    /// needs its own `exp` (its exponential part is shorter than dt).
+    pub fn step_with_decay(
+        &self,
+        angle_rad: f64,
+        cmd_rad: f64,
+        dt_s: f64,
+        decay: Option<f64>,
+    ) -> f64 {
         if dt_s.is_nan() || dt_s <= 0.0 || !angle_rad.is_finite() || !cmd_rad.is_finite() {
             return angle_rad;
         }
@@ -137,6 +150,7 @@ impl ServoSpec {
         let knee = self.rate_max_rad_s * self.tau_s;
         let mut t = dt_s;
         let mut angle = angle_rad;
+        let mut decay = decay;
         if e.abs() > knee {
             let t_ramp = (e.abs() - knee) / self.rate_max_rad_s;
             if t_ramp >= t {
@@ -145,9 +159,11 @@ impl ServoSpec {
             }
             angle += e.signum() * (e.abs() - knee);
             t -= t_ramp;
+            decay = None;
         }
         let e = cmd_rad - angle;
-        (cmd_rad - e * (-t / self.tau_s).exp()).clamp(-self.travel_rad, self.travel_rad)
+        let decay = decay.unwrap_or_else(|| (-t / self.tau_s).exp());
+        (cmd_rad - e * decay).clamp(-self.travel_rad, self.travel_rad)
     }
 }
 
@@ -171,6 +187,26 @@ mod tests {
                     (exact - x).abs() < 1e-5,
                     "{start} {cmd} {dt}: {exact} vs {x}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn servo_step_with_a_given_decay_is_bit_identical() {
+        let s = ServoSpec::default();
+        // Small moves (pure exponential) and large ones (ramp first: the given decay is unused).
+        for (start, cmd) in [
+            (0.0, 0.01),
+            (1.0, 1.05),
+            (0.3, 0.2),
+            (2.0, -4.0),
+            (-6.0, 6.0),
+        ] {
+            for dt in [0.001, 0.004, 0.02] {
+                let decay = (-dt / s.tau_s).exp();
+                let a = s.step(start, cmd, dt);
+                let b = s.step_with_decay(start, cmd, dt, Some(decay));
+                assert_eq!(a.to_bits(), b.to_bits(), "{start} {cmd} {dt}");
             }
         }
     }
