@@ -240,12 +240,17 @@ impl Sensors {
         self.gyro_bias_rad_s += gauss3(rng, c.gyro_bias_random_walk_rad_s2_rthz * sqrt_t);
         self.accel_bias_m_s2 += gauss3(rng, c.accel_bias_random_walk_m_s3_rthz * sqrt_t);
         let vib = vibration.clamp(0.0, 1.0);
-        let sg = c
-            .gyro_noise_density_rad_s_rthz
-            .hypot(c.gyro_vibration_density_rad_s_rthz * vib);
-        let sa = c
-            .accel_noise_density_m_s2_rthz
-            .hypot(c.accel_vibration_density_m_s2_rthz * vib);
+        // Root sum of squares of two noise densities (small and finite: no need for `hypot`'s
+        // slower overflow care).
+        let rss = |a: f64, b: f64| (a * a + b * b).sqrt();
+        let sg = rss(
+            c.gyro_noise_density_rad_s_rthz,
+            c.gyro_vibration_density_rad_s_rthz * vib,
+        );
+        let sa = rss(
+            c.accel_noise_density_m_s2_rthz,
+            c.accel_vibration_density_m_s2_rthz * vib,
+        );
         let gyro = omega + self.gyro_bias_rad_s + gauss3(rng, sg * sqrt_fs);
         let accel = sf + self.accel_bias_m_s2 + gauss3(rng, sa * sqrt_fs);
         let clamp = |v: Vector3<f64>, r: f64| v.map(|x| x.clamp(-r, r));

@@ -321,12 +321,11 @@ impl Estimator {
     fn propagate(&mut self, inputs: &SensorInputs, dt: f64) {
         let c = &self.cfg;
         let vib = self.vibration_level(inputs);
-        let gyro_n = c
-            .gyro_noise_rad_s_rthz
-            .hypot(c.gyro_vib_noise_rad_s_rthz * vib);
-        let accel_n = c
-            .accel_noise_m_s2_rthz
-            .hypot(c.accel_vib_noise_m_s2_rthz * vib);
+        // Root sum of squares of two noise densities (small and finite: `hypot`'s overflow
+        // care costs more than the rest of this line).
+        let rss = |a: f64, b: f64| (a * a + b * b).sqrt();
+        let gyro_n = rss(c.gyro_noise_rad_s_rthz, c.gyro_vib_noise_rad_s_rthz * vib);
+        let accel_n = rss(c.accel_noise_m_s2_rthz, c.accel_vib_noise_m_s2_rthz * vib);
         let q_mid =
             self.att
                 .propagate(&inputs.imu.gyro_frd, dt, gyro_n, c.gyro_bias_rw_rad_s2_rthz);
