@@ -28,6 +28,8 @@ use crate::types::{ROTORS, Wrench};
 pub struct Allocator {
     pub(super) model: VehicleModel,
     pub(super) cfg: AllocatorConfig,
+    /// cos of `cfg.align_full_rad` and `cfg.align_zero_rad` (two `cos` per tick otherwise).
+    align_cos: (f64, f64),
     pub(super) a: Effectiveness,
     gram: [Matrix6<f64>; ROTORS],
     pub(super) table: PinvTable,
@@ -52,6 +54,11 @@ fn finite_wrench(w: &Wrench) -> bool {
 
 /// The rotor on the opposite arm (same arm axis, same thrust plane): 1↔3, 2↔4, 5↔6 (0-based).
 pub const OPPOSITE: [usize; ROTORS] = [2, 3, 0, 1, 5, 4];
+
+/// cos of the full- and zero-weight misalignments of `cfg`.
+fn align_cos(cfg: &AllocatorConfig) -> (f64, f64) {
+    (cfg.align_full_rad.cos(), cfg.align_zero_rad.cos())
+}
 
 /// The wrench as the 6-vector [F; M].
 pub(super) fn wrench6(w: &Wrench) -> Vector6<f64> {
@@ -140,6 +147,7 @@ impl Allocator {
         Self {
             model,
             cfg,
+            align_cos: align_cos(&cfg),
             a,
             gram,
             table: PinvTable::new(&a),
@@ -162,6 +170,7 @@ impl Allocator {
     /// Replace the configuration (state kept).
     pub fn set_config(&mut self, cfg: AllocatorConfig) {
         self.cfg = cfg;
+        self.align_cos = align_cos(&cfg);
     }
 
     /// The nominal model.
@@ -327,12 +336,8 @@ impl Allocator {
         // 2. The unweighted solution without failed or unwinding rotors: where the shafts
         //    belong. Each rotor's weight is its shaft's alignment with that direction (not with
         //    its own target, which depends on the weights: that loop oscillates).
-        let Some(p_nom) = self
-            .table
-            .get(out_mask)
-            .or_else(|| self.pseudo_inverse())
-            .copied()
-        else {
+        // By reference: a copy of the 12×6 matrix is a 576-byte memcpy per tick.
+        let Some(p_nom) = self.table.get(out_mask).or_else(|| self.pseudo_inverse()) else {
             return self.zero_allocation(commanded, &ref_rad, flags);
         };
         let zn_f = p_nom.fixed_columns::<3>(0) * commanded.force_frd;
@@ -342,7 +347,7 @@ impl Allocator {
             let (sn, cs) = a.sin_cos();
             (cs, sn)
         });
-        let (cos_full, cos_zero) = (cfg.align_full_rad.cos(), cfg.align_zero_rad.cos());
+        let (cos_full, cos_zero) = self.align_cos;
         let align = |cos_mis: f64| {
             if min_w < 1.0 {
                 alignment_weight_cos(cos_mis, cos_full, cos_zero, min_w)
@@ -396,8 +401,16 @@ impl Allocator {
         w_f.fixed_rows_mut::<3>(0).copy_from(&commanded.force_frd);
         let mut w_m = Vector6::zeros();
         w_m.fixed_rows_mut::<3>(3).copy_from(&commanded.torque_frd);
-        let (u_f, z_f) = solver.solve(&self.a, &w_f);
-        let (u_m, z_m) = solver.solve(&self.a, &w_m);
+        // Unweighted with the same rotors out (the usual tick): the solutions are the z_nom
+        // halves computed above (the same products, without the zero half of w).
+        let (u_f, z_f, u_m, z_m) = match &solver {
+            Solver::Pinv(_) if out_mask == self.failed_mask() => (zn_f, zn_f, zn_m, zn_m),
+            _ => {
+                let (u_f, z_f) = solver.solve(&self.a, &w_f);
+                let (u_m, z_m) = solver.solve(&self.a, &w_m);
+                (u_f, z_f, u_m, z_m)
+            }
+        };
         let mut torque_scale = 1.0f64;
         for i in 0..ROTORS {
             let n = norm2(u_m[2 * i], u_m[2 * i + 1]);
@@ -551,7 +564,7 @@ impl Allocator {
             }
             out.throttle[i] = self.model.thrust_to_throttle(f);
         }
-        let w_ach = self.a * u_ach;
+        let w_ach = &self.a * &u_ach;
         out.achieved = Wrench {
             force_frd: w_ach.fixed_rows::<3>(0).into_owned(),
             torque_frd: w_ach.fixed_rows::<3>(3).into_owned(),
@@ -593,7 +606,7 @@ impl Allocator {
             if pass == passes {
                 break;
             }
-            let residual = w_target - self.a * u_ach;
+            let residual = w_target - &self.a * &u_ach;
             if residual.norm() < 1e-9 {
                 break;
             }
