@@ -76,10 +76,10 @@ impl AttitudeFilter {
         bias_rw_density: f64,
     ) -> UnitQuaternion<f64> {
         let w = gyro_frd - self.gyro_bias_frd;
-        let q_mid = self.q_ned_frd * UnitQuaternion::from_scaled_axis(w * (0.5 * dt_s));
-        self.q_ned_frd = UnitQuaternion::new_normalize(
-            (self.q_ned_frd * UnitQuaternion::from_scaled_axis(w * dt_s)).into_inner(),
-        );
+        let half = UnitQuaternion::from_scaled_axis(w * (0.5 * dt_s));
+        let q_mid = self.q_ned_frd * half;
+        // The whole step is the half step twice (constant rate): one sin_cos per tick, not two.
+        self.q_ned_frd = UnitQuaternion::new_normalize((q_mid * half).into_inner());
         // Φ P Φᵀ in blocks, with A = −R Δt the only off-diagonal block of Φ.
         let a = q_mid.to_rotation_matrix().into_inner() * (-dt_s);
         let paa: Matrix3<f64> = self.cov.fixed_view::<3, 3>(0, 0).into_owned();
