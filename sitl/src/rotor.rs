@@ -86,6 +86,7 @@ impl ThrustCurve {
         t.min(self.max_thrust_n)
     }
 
+    #[inline]
     fn table_lookup(&self, rpm: f64) -> f64 {
         let xs = &self.table_rpm;
         let ys = &self.table_thrust_n;
@@ -106,7 +107,9 @@ impl ThrustCurve {
         }
         let k = match self.uniform_inv_step {
             // Rounding may put a point on a segment end into the neighbour: same value.
-            Some(inv) => ((rpm * inv) as usize).min(n - 2),
+            // Through u32: a saturating f64 → u64 conversion is ~15 instructions on x86-64
+            // (no unsigned 64-bit convert), f64 → u32 two; tables are far below 2³² points.
+            Some(inv) => ((rpm * inv) as u32 as usize).min(n - 2),
             None => xs
                 .partition_point(|x| *x <= rpm)
                 .saturating_sub(1)
