@@ -147,3 +147,43 @@ fn save_is_atomic_temp_then_rename() {
     load_file(&path, &mut back).unwrap();
     assert_eq!(back.get_f32("COM_OF_LOSS_T"), Some(7.0));
 }
+
+#[test]
+fn a_burst_of_sets_in_one_poll_is_written_once_before_it_is_acknowledged() {
+    let dir = scratch("burst");
+    let path = dir.join("params.toml");
+    let mut s = ParamStore::new();
+    let (persistence, _) = ParamPersistence::open(&path, &mut s);
+    let mut h = Harness::with(CoreConfig::default(), s, persistence);
+    let set = |name: &[u8], value: f32| {
+        let mut w = Writer::default();
+        w.f32(value).u8(1).u8(1);
+        let mut id = [0u8; 16];
+        id[..name.len()].copy_from_slice(name);
+        w.0.extend_from_slice(&id);
+        w.u8(9);
+        (
+            0,
+            autopilot::link::RxFrame::from_raw(CLIENT.0, CLIENT.1, 23, &w.0),
+        )
+    };
+    let frames = vec![
+        set(b"MIS_TAKEOFF_ALT", 4.0),
+        set(b"COM_OF_LOSS_T", 0.5),
+        set(b"MPC_LAND_SPEED", 0.4),
+    ];
+    h.core.step(h.now_us, &frames, &mut h.veh);
+    let saves = h.core.param_protocol().persistence().stats().saves;
+    assert_eq!(saves, 1, "three accepted sets, one file write");
+    // The acknowledgements are still queued: the values were on disk before they could leave.
+    let acks = h.core.outbox().drain().count();
+    assert!(acks >= 3, "{acks} PARAM_VALUEs queued");
+    let mut back = ParamStore::new();
+    load_file(&path, &mut back).unwrap();
+    assert_eq!(back.get_f32("MIS_TAKEOFF_ALT"), Some(4.0));
+    assert_eq!(back.get_f32("COM_OF_LOSS_T"), Some(0.5));
+    assert_eq!(back.get_f32("MPC_LAND_SPEED"), Some(0.4));
+    // A poll with no change writes nothing.
+    h.poll();
+    assert_eq!(h.core.param_protocol().persistence().stats().saves, 1);
+}

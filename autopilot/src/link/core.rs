@@ -489,6 +489,9 @@ impl GcsCore {
     /// Finish a poll: operator texts, HEARTBEAT on any arming/mode/status change, due
     /// telemetry, parameter streams, mission retries and MISSION_ITEM_REACHED.
     pub fn finish(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
+        // One write for all of this poll's accepted PARAM_SETs, before their acknowledgements
+        // can leave (`drain_frames` checks again for callers that skip `finish`).
+        self.params.save_pending(&mut self.out);
         if self.vehicle_touched {
             self.snap = vehicle.snapshot();
             self.vehicle_touched = false;

@@ -71,6 +71,8 @@ pub struct ParamProtocol {
     cfg: ParamStreamConfig,
     streams: Vec<ListStream>,
     stats: ParamStats,
+    /// Accepted changes not yet written ([`Self::save_pending`]).
+    unsaved: bool,
 }
 
 /// Decode a NUL-padded 16-byte parameter name.
@@ -88,6 +90,7 @@ impl ParamProtocol {
             cfg,
             streams: Vec::new(),
             stats: ParamStats::default(),
+            unsaved: false,
         }
     }
 
@@ -189,9 +192,10 @@ impl ParamProtocol {
                 // Broadcast: every client's parameter cache must see the change (PX4 does too).
                 self.push_value(Dest::All, index, out);
                 if self.store.value(index) != Some(old) {
-                    if let Err(e) = self.persistence.save(&self.store) {
-                        out.status_text(Dest::All, Severity::Error, &e.to_string());
-                    }
+                    // Written once per poll by `save_pending`, before the outbox (and this
+                    // PARAM_VALUE, the client's acknowledgement) is sent: a burst of sets
+                    // costs one file write, and no acknowledged value can be lost.
+                    self.unsaved = true;
                     vehicle.param_changed(&self.store, name);
                 }
             }
@@ -208,6 +212,18 @@ impl ParamProtocol {
                 // The spec's acknowledgement: the current (unchanged) value.
                 self.push_value(Dest::Link(link), index, out);
             }
+        }
+    }
+
+    /// Write the accepted changes since the last call, if any, to the parameter file. The
+    /// caller runs this before it sends the outbox, so that a PARAM_VALUE acknowledging a
+    /// change leaves only once the change is on disk (PX4 saves asynchronously and can lose an
+    /// acknowledged value to a power cut).
+    pub fn save_pending(&mut self, out: &mut Outbox) {
+        if std::mem::take(&mut self.unsaved)
+            && let Err(e) = self.persistence.save(&self.store)
+        {
+            out.status_text(Dest::All, Severity::Error, &e.to_string());
         }
     }
 
