@@ -101,7 +101,9 @@ fn max_scale(a: (f64, f64), b: (f64, f64), r: f64) -> f64 {
 // Both variants live on the stack for one tick; boxing the larger one would allocate.
 #[allow(clippy::large_enum_variant)]
 pub(super) enum Solver {
-    Pinv(PseudoInverse),
+    /// The precomputed A⁺ of the failure configuration ([`Allocator::pseudo_inverse`]), looked
+    /// up where it is used: a copy of the 12×6 matrix is a 576-byte memcpy per move.
+    Pinv,
     Weighted {
         chol: Cholesky<f64, U6>,
         c: [f64; ROTORS],
@@ -113,16 +115,18 @@ impl Solver {
     /// stays defined for rotors of small weight).
     pub(super) fn solve(
         &self,
-        a: &Effectiveness,
+        alloc: &Allocator,
         w: &Vector6<f64>,
     ) -> (VirtualInputs, VirtualInputs) {
         match self {
-            Solver::Pinv(p) => {
-                let u = p * w;
+            Solver::Pinv => {
+                let u = alloc
+                    .pseudo_inverse()
+                    .map_or_else(VirtualInputs::zeros, |p| p * w);
                 (u, u)
             }
             Solver::Weighted { chol, c } => {
-                let z = a.tr_mul(&chol.solve(w));
+                let z = alloc.a.tr_mul(&chol.solve(w));
                 let mut u = z;
                 for (i, ci) in c.iter().enumerate() {
                     u[2 * i] *= ci;
@@ -266,7 +270,7 @@ impl Allocator {
             .enumerate()
             .all(|(i, &ci)| ci == 1.0 || (self.is_out(i) && ci == 0.0));
         if unweighted {
-            return self.pseudo_inverse().map(|p| Solver::Pinv(*p));
+            return self.pseudo_inverse().map(|_| Solver::Pinv);
         }
         let mut m = Matrix6::zeros();
         for (g, &ci) in self.gram.iter().zip(c) {
@@ -392,7 +396,7 @@ impl Allocator {
                     }
                 }
                 match self.pseudo_inverse() {
-                    Some(p) => Solver::Pinv(*p),
+                    Some(_) => Solver::Pinv,
                     None => return self.zero_allocation(commanded, &ref_rad, flags),
                 }
             }
@@ -404,10 +408,10 @@ impl Allocator {
         // Unweighted with the same rotors out (the usual tick): the solutions are the z_nom
         // halves computed above (the same products, without the zero half of w).
         let (u_f, z_f, u_m, z_m) = match &solver {
-            Solver::Pinv(_) if out_mask == self.failed_mask() => (zn_f, zn_f, zn_m, zn_m),
+            Solver::Pinv if out_mask == self.failed_mask() => (zn_f, zn_f, zn_m, zn_m),
             _ => {
-                let (u_f, z_f) = solver.solve(&self.a, &w_f);
-                let (u_m, z_m) = solver.solve(&self.a, &w_m);
+                let (u_f, z_f) = solver.solve(self, &w_f);
+                let (u_m, z_m) = solver.solve(self, &w_m);
                 (u_f, z_f, u_m, z_m)
             }
         };
@@ -564,7 +568,7 @@ impl Allocator {
             }
             out.throttle[i] = self.model.thrust_to_throttle(f);
         }
-        let w_ach = &self.a * &u_ach;
+        let w_ach = self.a * u_ach;
         out.achieved = Wrench {
             force_frd: w_ach.fixed_rows::<3>(0).into_owned(),
             torque_frd: w_ach.fixed_rows::<3>(3).into_owned(),
@@ -606,11 +610,11 @@ impl Allocator {
             if pass == passes {
                 break;
             }
-            let residual = w_target - &self.a * &u_ach;
+            let residual = w_target - self.a * u_ach;
             if residual.norm() < 1e-9 {
                 break;
             }
-            want = u_ach + solver.solve(&self.a, &residual).0;
+            want = u_ach + solver.solve(self, &residual).0;
         }
         u_ach
     }

@@ -102,7 +102,7 @@ impl Allocator {
             let Some(solver) = self.solver(&c) else {
                 continue;
             };
-            let (u, _) = solver.solve(&self.a, &w6);
+            let (u, _) = solver.solve(self, &w6);
             let peak = (0..ROTORS)
                 .map(|k| norm2(u[2 * k], u[2 * k + 1]))
                 .fold(0.0, f64::max);
