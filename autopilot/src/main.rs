@@ -73,6 +73,10 @@ struct Args {
     /// to spare for each process).
     #[arg(long, default_value_t = 0)]
     plant_spin_us: u64,
+    /// Shut down (as on SIGINT) when process PID, our parent, dies: a runner killed with
+    /// SIGKILL then leaves no autopilot behind holding its ports.
+    #[arg(long, value_name = "PID")]
+    parent_pid: Option<i32>,
 }
 
 /// Validated configuration.
@@ -83,6 +87,7 @@ struct Config {
     links: LinkConfig,
     connect_timeout: Option<Duration>,
     plant_spin: Duration,
+    parent_pid: Option<i32>,
 }
 
 impl Args {
@@ -125,6 +130,7 @@ impl Args {
             links,
             connect_timeout: (t > 0.0).then(|| Duration::from_secs_f64(t)),
             plant_spin: Duration::from_micros(self.plant_spin_us),
+            parent_pid: self.parent_pid,
         })
     }
 }
@@ -143,6 +149,15 @@ fn run() -> Result<ExitCode> {
     let cfg = Args::parse().validate()?;
     let stop = Arc::new(AtomicBool::new(false));
     install_signal_handlers(stop.clone())?;
+    if let Some(pid) = cfg.parent_pid {
+        // SIGINT (our clean shutdown) when the parent dies; the check closes the race with
+        // a parent that died before the request.
+        nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGINT)?;
+        anyhow::ensure!(
+            nix::unistd::getppid().as_raw() == pid,
+            "--parent-pid {pid}: that process is not our parent (any more)"
+        );
+    }
 
     let mut store = ParamStore::new();
     let persistence = match &cfg.params {

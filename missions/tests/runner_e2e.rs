@@ -76,3 +76,86 @@ fn fly_hover_through_both_processes_passes_and_writes_the_run_directory() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// PIDs of the processes whose parent is `parent` (from /proc).
+fn children_of(parent: u32) -> Vec<(i32, String)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // "pid (comm) state ppid ...": comm may hold spaces, so split after the last ')'.
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let mut rest = stat[close + 1..].split_whitespace();
+        let (state, ppid) = (rest.next(), rest.next().and_then(|p| p.parse::<u32>().ok()));
+        if ppid == Some(parent) && state != Some("Z") {
+            out.push((pid, stat[open + 1..close].to_string()));
+        }
+    }
+    out
+}
+
+fn alive(pid: i32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| {
+            s.rfind(')')
+                .is_some_and(|i| !s[i + 1..].trim_start().starts_with('Z'))
+        })
+        .unwrap_or(false)
+}
+
+#[test]
+fn a_runner_killed_with_sigkill_takes_its_simulator_and_autopilot_with_it() {
+    use nix::sys::signal::{Signal, kill};
+    use nix::unistd::Pid;
+    let bin = binaries();
+    let out = std::env::temp_dir().join(format!("airball-e2e-sigkill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/maneuvers/hover.toml");
+    let mut runner = Command::new(AIRBALL)
+        .args(["fly", mission, "--instance", "77", "--speed-factor", "1"])
+        .args(["--quiet", "--gcs-remote", "127.0.0.1:14527", "--out"])
+        .arg(&out)
+        .env("AIRBALL_BIN_DIR", &bin)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Both children up (the autopilot is started once the simulator listens).
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let kids = loop {
+        let kids = children_of(runner.id());
+        if kids.len() >= 2 || std::time::Instant::now() > deadline {
+            break kids;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    assert_eq!(kids.len(), 2, "{kids:?}");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    kill(Pid::from_raw(runner.id() as i32), Signal::SIGKILL).unwrap();
+    runner.wait().unwrap();
+    // SIGINT from the kernel (PR_SET_PDEATHSIG): each shuts down cleanly within its grace.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while kids.iter().any(|&(pid, _)| alive(pid)) && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let left: Vec<_> = kids
+        .iter()
+        .filter(|&&(pid, _)| alive(pid))
+        .cloned()
+        .collect();
+    for &(pid, _) in &left {
+        // Ours (children of the runner we started): do not leave them behind on failure.
+        let _ = kill(Pid::from_raw(pid), Signal::SIGKILL);
+    }
+    assert!(
+        left.is_empty(),
+        "still running after the runner died: {left:?}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -64,6 +64,10 @@ struct Args {
     /// No log lines on stderr (the startup line and summary still go to stdout).
     #[arg(long, short)]
     quiet: bool,
+    /// Shut down (as on SIGINT) when process PID, our parent, dies: a runner killed with
+    /// SIGKILL then leaves no simulator behind holding its ports.
+    #[arg(long, value_name = "PID")]
+    parent_pid: Option<i32>,
 }
 
 /// Validated configuration.
@@ -161,6 +165,17 @@ impl Args {
     }
 }
 
+/// Ask the kernel for SIGINT (our clean shutdown) when the parent dies (PR_SET_PDEATHSIG);
+/// fails if parent `pid` is already gone (we were re-parented before the request).
+fn exit_with_parent(pid: i32) -> anyhow::Result<()> {
+    nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGINT)?;
+    anyhow::ensure!(
+        nix::unistd::getppid().as_raw() == pid,
+        "--parent-pid {pid}: that process is not our parent (any more)"
+    );
+    Ok(())
+}
+
 /// Set `flag` on SIGINT or SIGTERM; a second signal exits at once. Returns once the handlers
 /// are installed, so a signal sent after the startup line is never lost.
 fn install_signal_handlers(flag: Arc<AtomicBool>) -> anyhow::Result<()> {
@@ -215,6 +230,7 @@ fn run() -> anyhow::Result<ExitCode> {
             });
         }
     };
+    let args_parent_pid = args.parent_pid;
     let cfg = match args.validate() {
         Ok(c) => c,
         Err(UsageError(msg)) => {
@@ -230,6 +246,9 @@ fn run() -> anyhow::Result<ExitCode> {
     let mut server = Server::bind(cfg.server, sim)?;
     let shutdown = Arc::new(AtomicBool::new(false));
     install_signal_handlers(shutdown.clone())?;
+    if let Some(pid) = args_parent_pid {
+        exit_with_parent(pid)?;
+    }
     let truth = cfg
         .server
         .truth

@@ -1,9 +1,9 @@
 """Processes a test did not start itself but must stop: the children of a process it started.
 
-`airball fly` starts `airball-sitl` and `airball-autopilot` as its own children. When the test
-SIGKILLs the runner, they are orphaned (nothing ties their life to the parent: see
-missions/src/runner/procs.rs, plain `Command::spawn`, no PR_SET_PDEATHSIG), so the test must stop
-them itself, by PID. Their PIDs are read from /proc *before* the runner is killed (afterwards
+`airball fly` starts `airball-sitl` and `airball-autopilot` as its own children, with
+`--parent-pid`: when the runner dies, even by SIGKILL, the kernel sends each a SIGINT
+(PR_SET_PDEATHSIG) and they shut down. A test that kills the runner still stops any survivor
+itself, by PID, so that a child caught mid-startup or wedged never outlives the test. Their PIDs are read from /proc *before* the runner is killed (afterwards
 they are re-parented and can no longer be told from anyone else's processes), together with each
 one's start time, so that a PID reused by the kernel in between is never signalled.
 """

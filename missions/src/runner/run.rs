@@ -81,6 +81,9 @@ fn sitl_args(procs: &ProcessArgs, speed: Speed, gate: Option<std::net::SocketAdd
         procs.instance.to_string(),
         "--speed-factor".into(),
         speed.to_string(),
+        // Stop with us even if we are killed with SIGKILL (no Drop runs then).
+        "--parent-pid".into(),
+        std::process::id().to_string(),
     ];
     if let Some(seed) = procs.seed {
         a.extend(["--seed".into(), seed.to_string()]);
@@ -102,6 +105,8 @@ fn autopilot_args(procs: &ProcessArgs, params: &Path, gcs_remote: Option<String>
         procs.instance.to_string(),
         "--params".into(),
         params.display().to_string(),
+        "--parent-pid".into(),
+        std::process::id().to_string(),
     ];
     if let Some(g) = gcs_remote {
         a.extend(["--gcs-remote".into(), g]);
