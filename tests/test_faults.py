@@ -404,3 +404,31 @@ def test_servo_stuck_in_flight_is_detected_and_flown_around(flight):
     assert t_text - t_stuck < 3.0
     assert tilt_max < 32.0 and h < 0.1 and z < 0.1
     assert tilt_end < 1.0
+
+
+def test_ground_station_injects_a_failure_through_the_autopilot(flight):
+    """PX4's SITL failure injection (MAVSDK's Failure plugin, `failure` in MAVProxy): a
+    ground station sends MAV_CMD_INJECT_FAILURE to the autopilot. With SYS_FAILURE_EN = 0 it is
+    DENIED ("Failure injection disabled"); with 1 the autopilot passes it to the simulator and
+    relays the simulator's COMMAND_ACK: UNSUPPORTED for a unit the simulator does not model
+    (airspeed), ACCEPTED for rotor 4 off, which the autopilot then has to find by itself."""
+    stack, v, truth, w = flight()
+    unit_motor, unit_airspeed = M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_UNIT_SENSOR_AIRSPEED
+    off = M.FAILURE_TYPE_OFF
+    assert v.command_long(M.MAV_CMD_INJECT_FAILURE, unit_motor, off, 4) == M.MAV_RESULT_DENIED
+    echo = gcs.set_param(v, "SYS_FAILURE_EN", 1, M.MAV_PARAM_TYPE_INT32)
+    assert echo is not None
+    assert (v.command_long(M.MAV_CMD_INJECT_FAILURE, unit_airspeed, off, 0)
+            == M.MAV_RESULT_UNSUPPORTED)
+    w.run(0.5)
+    p0, _ = _hover_point(w, seconds=0.4)
+    t_fail = v.sim_time_s()
+    assert v.command_long(M.MAV_CMD_INJECT_FAILURE, unit_motor, off, 4) == M.MAV_RESULT_ACCEPTED
+    w.run(5.0)
+    detect, tilt = _check_rotor_failure(w, v, t_fail, 4)
+    print(f"\nrotor 4 off from the ground station: detected after {detect * 1e3:.0f} ms, "
+          f"tilt max {tilt:.1f}°")
+    # As the card injecting at the simulator, plus the command's trip through the autopilot.
+    assert detect < 0.3, f"detected after {detect * 1e3:.0f} ms"
+    assert tilt < 15.0
+    _held_or_landed(w, v, truth, t_fail, p0)

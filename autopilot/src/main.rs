@@ -183,6 +183,7 @@ fn run() -> Result<ExitCode> {
         eprintln!("airball-autopilot: parameter {r} refused by its stage; default kept");
     }
     let mut rt = Runtime::new(Vehicle::new(vcfg), home);
+    rt.set_plant_is_simulator(matches!(cfg.plant, PlantSpec::Tcp { .. }));
     rt.apply_failed_mask(&store);
     let links = cfg.links;
     let (signing_store, signing_load) = match &cfg.params {

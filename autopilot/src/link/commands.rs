@@ -195,6 +195,15 @@ impl GcsCore {
         }
         let src = (f.sys_id, f.comp_id);
         self.commands.received += 1;
+        if c.command == super::failure::INJECT_FAILURE {
+            // Answered by the simulator, relayed later (`failure`), or refused now.
+            if let super::failure::Handover::Now(result) =
+                self.inject_failure(now_us, link, src, c.params, vehicle)
+            {
+                self.ack(link, src, c.command, result);
+            }
+            return;
+        }
         let result = self.run_command(now_us, link, src, &c, vehicle);
         if result == UNSUPPORTED {
             self.commands.unsupported += 1;

@@ -126,6 +126,8 @@ pub struct GcsCore {
     pub(super) poll_max_us: u64,
     /// Frame encoding buffer.
     pub(super) tx_buf: Vec<u8>,
+    /// Commands passed to the simulator, waiting for its COMMAND_ACK (`failure`).
+    pub(super) pending_plant: super::failure::PendingPlant,
 }
 
 impl GcsCore {
@@ -164,6 +166,7 @@ impl GcsCore {
             health_due_us: 0,
             poll_max_us: 0,
             tx_buf: Vec::with_capacity(300),
+            pending_plant: Default::default(),
         }
     }
 
@@ -492,6 +495,7 @@ impl GcsCore {
         // One write for all of this poll's accepted PARAM_SETs, before their acknowledgements
         // can leave (`drain_frames` checks again for callers that skip `finish`).
         self.params.save_pending(&mut self.out);
+        self.relay_plant_acks(now_us, vehicle);
         if self.vehicle_touched {
             self.snap = vehicle.snapshot();
             self.vehicle_touched = false;

@@ -8,8 +8,8 @@ use nalgebra::Vector3;
 use super::geo::GeoPoint;
 use super::setpoint::OffboardSetpoint;
 use super::vehicle::{
-    CommandResult, LandedState, Px4Mode, SensorBits, StatusText, SystemStatus, VehicleApi,
-    VehicleCommand, VehicleSnapshot,
+    CommandResult, LandedState, PlantAck, PlantCommand, Px4Mode, SensorBits, StatusText,
+    SystemStatus, VehicleApi, VehicleCommand, VehicleSnapshot,
 };
 use crate::mission::MissionItem;
 use crate::params::ParamStore;
@@ -39,6 +39,12 @@ pub struct FakeVehicle {
     pub arm_denied: Option<&'static str>,
     /// Texts to hand out through `next_status_text`.
     pub texts: VecDeque<StatusText>,
+    /// Behind the vehicle is a simulator taking `forward_to_plant` commands.
+    pub simulator: bool,
+    /// Commands passed to the simulator.
+    pub plant_commands: Vec<PlantCommand>,
+    /// The simulator's answers to hand out through `next_plant_ack`.
+    pub plant_acks: VecDeque<PlantAck>,
 }
 
 impl Default for FakeVehicle {
@@ -77,6 +83,9 @@ impl FakeVehicle {
             gcs_heartbeats: Vec::new(),
             arm_denied: None,
             texts: VecDeque::new(),
+            simulator: false,
+            plant_commands: Vec::new(),
+            plant_acks: VecDeque::new(),
         }
     }
 
@@ -180,6 +189,17 @@ impl VehicleApi for FakeVehicle {
 
     fn gcs_heartbeat(&mut self, now_us: u64) {
         self.gcs_heartbeats.push(now_us);
+    }
+
+    fn forward_to_plant(&mut self, cmd: PlantCommand) -> bool {
+        if self.simulator {
+            self.plant_commands.push(cmd);
+        }
+        self.simulator
+    }
+
+    fn next_plant_ack(&mut self) -> Option<PlantAck> {
+        self.plant_acks.pop_front()
     }
 
     fn next_status_text(&mut self) -> Option<StatusText> {

@@ -29,6 +29,7 @@
 mod commands;
 mod core;
 mod egress;
+mod failure;
 mod fake;
 pub mod fuzzing;
 pub mod geo;
@@ -65,7 +66,7 @@ pub use streams::LinkKind;
 pub use udp::{TxStats, UdpEndpoint};
 pub use vehicle::{
     ActuatorStatus, BatteryState, CommandResult, ControllerStatus, GpsState, HomeRequest,
-    LandedState, MissionProgress, MissionRunState, Px4Mode, SensorBits, SensorHealth, Severity,
-    StatusText, SystemStatus, VehicleApi, VehicleCommand, VehicleSnapshot,
+    LandedState, MissionProgress, MissionRunState, PlantAck, PlantCommand, Px4Mode, SensorBits,
+    SensorHealth, Severity, StatusText, SystemStatus, VehicleApi, VehicleCommand, VehicleSnapshot,
 };
 pub use wire::{FrameError, ParsedFrame, Payload, RxFrame};

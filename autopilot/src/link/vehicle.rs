@@ -523,6 +523,25 @@ pub struct StatusText {
     pub text: String,
 }
 
+/// A command for the simulator behind the vehicle, passed through as PX4's SITL passes
+/// MAV_CMD_INJECT_FAILURE to its simulator module ([`super::failure`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantCommand {
+    /// MAV_CMD number.
+    pub command: u16,
+    /// param1..param7 as received.
+    pub params: [f32; 7],
+}
+
+/// The simulator's COMMAND_ACK to a [`PlantCommand`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlantAck {
+    /// MAV_CMD number it answers.
+    pub command: u16,
+    /// MAV_RESULT.
+    pub result: u8,
+}
+
 /// What the links need from the vehicle. The vehicle loop implements it; [`super::FakeVehicle`]
 /// implements it for tests. All calls happen inside [`super::GcsServer::poll`], on the vehicle
 /// loop's thread, stamped with its clock.
@@ -553,6 +572,17 @@ pub trait VehicleApi {
     /// A HEARTBEAT from a ground station (MAV_TYPE_GCS) arrived: GCS link liveness for
     /// `COM_DL_LOSS_T`.
     fn gcs_heartbeat(&mut self, now_us: u64);
+
+    /// Pass `cmd` to the simulator (SITL only). False when the plant is not a simulator, e.g.
+    /// the onboard computer's hardware I/O link: the command is then unsupported.
+    fn forward_to_plant(&mut self, _cmd: PlantCommand) -> bool {
+        false
+    }
+
+    /// The simulator's next answer to a command passed with [`Self::forward_to_plant`].
+    fn next_plant_ack(&mut self) -> Option<PlantAck> {
+        None
+    }
 
     /// The next queued operator message, if any (drained every poll).
     fn next_status_text(&mut self) -> Option<StatusText> {

@@ -22,6 +22,7 @@ use super::convert;
 use super::geo::Home;
 use super::spec::PlantSpec;
 use super::transport::{self, LinkReader, LinkWriter, OpenOptions};
+use crate::link::{PlantAck, PlantCommand};
 use crate::types::{ActuatorFeedback, ActuatorOutputs, GpsSample, MocapSample, SensorInputs};
 
 /// HIL_STATE_QUATERNION message id, for SET_MESSAGE_INTERVAL.
@@ -30,6 +31,8 @@ const HIL_STATE_QUATERNION_ID: f32 = 115.0;
 const GROUND_TRUTH_INTERVAL_US: f32 = 5000.0;
 /// Read-ahead buffer [bytes]: several frames of the largest lockstep burst.
 const READ_BUFFER: usize = 4096;
+/// Most simulator COMMAND_ACKs kept between two [`PlantLink::take_acks`].
+const MAX_ACKS: usize = 16;
 /// Write buffer [bytes]: one actuator message plus a heartbeat with room to spare.
 const WRITE_BUFFER: usize = 512;
 
@@ -189,6 +192,8 @@ pub struct PlantLink {
     last_frame_time_us: Option<u64>,
     next_heartbeat_us: u64,
     truth: Option<HIL_STATE_QUATERNION_DATA>,
+    /// The simulator's COMMAND_ACKs to forwarded commands, oldest first.
+    acks: Vec<PlantAck>,
 }
 
 impl PlantLink {
@@ -239,6 +244,7 @@ impl PlantLink {
             last_frame_time_us: None,
             next_heartbeat_us: 0,
             truth: None,
+            acks: Vec::new(),
         };
         link.hello()?;
         Ok(link)
@@ -295,6 +301,12 @@ impl PlantLink {
                     None => self.counters.refused_samples += 1,
                 },
                 MavMessage::HIL_STATE_QUATERNION(m) => self.truth = Some(m),
+                MavMessage::COMMAND_ACK(m) if self.acks.len() < MAX_ACKS => {
+                    self.acks.push(PlantAck {
+                        command: m.command as u16,
+                        result: m.result as u8,
+                    });
+                }
                 _ => self.counters.ignored += 1,
             }
         }
@@ -347,6 +359,33 @@ impl PlantLink {
         self.flush()?;
         self.counters.sent += 1;
         Ok(())
+    }
+
+    /// Queue a command for the simulator (MAV_CMD_INJECT_FAILURE, the only one passed on); it
+    /// goes out with the next actuator outputs and its COMMAND_ACK comes back in
+    /// [`Self::take_acks`]. False for any other command.
+    pub fn queue_command(&mut self, cmd: &PlantCommand) -> Result<bool, PlantError> {
+        if cmd.command != MavCmd::MAV_CMD_INJECT_FAILURE as u16 {
+            return Ok(false);
+        }
+        let [param1, param2, param3, param4, param5, param6, param7] = cmd.params;
+        self.queue(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_INJECT_FAILURE,
+            param1,
+            param2,
+            param3,
+            param4,
+            param5,
+            param6,
+            param7,
+            ..Default::default()
+        }))?;
+        Ok(true)
+    }
+
+    /// The simulator's COMMAND_ACKs received since the last call.
+    pub fn take_acks(&mut self) -> Vec<PlantAck> {
+        std::mem::take(&mut self.acks)
     }
 
     /// Reopen the transport from the spec (TCP: retry until the connect timeout) and say hello

@@ -18,8 +18,8 @@ use crate::commander::{Event, FlightMode, Refusal, Request};
 use crate::guidance::mission_exec::NavItem;
 use crate::guidance::offboard::{AttitudeTarget, PositionTarget};
 use crate::link::{
-    CommandResult, GcsServer, GeoPoint, HomeRequest, OffboardSetpoint, Severity, StatusText,
-    VehicleApi, VehicleCommand, VehicleSnapshot,
+    CommandResult, GcsServer, GeoPoint, HomeRequest, OffboardSetpoint, PlantAck, PlantCommand,
+    Severity, StatusText, VehicleApi, VehicleCommand, VehicleSnapshot,
 };
 use crate::mission::{MissionItem, cmd};
 use crate::params::ParamStore;
@@ -44,6 +44,17 @@ pub struct Runtime {
     battery_consumed_mah: f64,
     was_armed: bool,
     home_set: bool,
+    /// Commands for the simulator and its answers (`link::failure`).
+    plant_io: PlantIo,
+}
+
+/// Commands the links pass to the simulator, and the simulator's answers.
+#[derive(Debug, Default)]
+struct PlantIo {
+    /// The plant is a simulator (SITL), which takes fault-injection commands.
+    simulator: bool,
+    commands: Vec<PlantCommand>,
+    acks: VecDeque<PlantAck>,
 }
 
 impl Runtime {
@@ -60,6 +71,7 @@ impl Runtime {
             reached_count: 0,
             last_reached: None,
             battery_consumed_mah: 0.0,
+            plant_io: PlantIo::default(),
             was_armed: false,
             home_set: false,
         }
@@ -185,6 +197,28 @@ impl Runtime {
             out.push(item);
         }
         Some(out)
+    }
+}
+
+impl Runtime {
+    /// Say whether the plant is a simulator (SITL over TCP), which alone takes the commands
+    /// the links pass on (MAV_CMD_INJECT_FAILURE); hardware I/O does not.
+    pub fn set_plant_is_simulator(&mut self, simulator: bool) {
+        self.plant_io.simulator = simulator;
+    }
+
+    /// Hand the queued simulator commands to `plant` (they leave with the next outputs) and
+    /// take its answers for the links.
+    fn exchange_plant_commands(&mut self, plant: &mut PlantLink) {
+        self.plant_io.acks.extend(plant.take_acks());
+        for cmd in self.plant_io.commands.drain(..) {
+            if let Err(e) = plant.queue_command(&cmd) {
+                self.texts.push_back(StatusText {
+                    severity: Severity::Error,
+                    text: format!("plant link: {e}"),
+                });
+            }
+        }
     }
 }
 
@@ -318,6 +352,19 @@ impl VehicleApi for Runtime {
         self.vehicle.gcs_heartbeat(now_us);
     }
 
+    fn forward_to_plant(&mut self, cmd: PlantCommand) -> bool {
+        // At most a handful per poll; the cap keeps a flood from growing the queue.
+        if !self.plant_io.simulator || self.plant_io.commands.len() >= 8 {
+            return false;
+        }
+        self.plant_io.commands.push(cmd);
+        true
+    }
+
+    fn next_plant_ack(&mut self) -> Option<PlantAck> {
+        self.plant_io.acks.pop_front()
+    }
+
     fn next_status_text(&mut self) -> Option<StatusText> {
         self.texts.pop_front()
     }
@@ -386,6 +433,7 @@ pub fn run(
                 let t0 = Instant::now();
                 links.receive(now_us, runtime);
                 let out = runtime.step(now_us, &inputs);
+                runtime.exchange_plant_commands(plant);
                 if let Err(e) = plant.send_actuators(now_us, &out) {
                     runtime.say(Severity::Error, format!("plant link: {e}"));
                 }
@@ -402,6 +450,7 @@ pub fn run(
                 // vehicle decides the outputs (health::imu_loss: bridge, blind descent,
                 // disarm), and the lockstep goes on.
                 links.poll(time_us, runtime);
+                runtime.exchange_plant_commands(plant);
                 runtime.vehicle.sensor_dropout();
                 let out = runtime.vehicle.status().outputs;
                 let _ = plant.send_actuators(time_us, &out);
