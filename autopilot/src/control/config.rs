@@ -36,6 +36,15 @@ pub struct SmcConfig {
     pub pos_i_max_n: f64,
     /// Position error used for control is clamped to this norm [m]. Default 2 m.
     pub pos_err_max_m: f64,
+    /// Largest approach speed the position surface asks for [m/s]: far from the reference
+    /// s_p = e_v + v_max ê_p instead of e_v + λ e_p (which asked for λ·2 m = 12 m/s).
+    /// Default 2 m/s.
+    pub pos_vel_max_mps: f64,
+    /// Braking acceleration of the position approach [m/s²]: between the linear and the
+    /// speed-limited part the surface asks for √(2 a |e_p|), the speed from which `a` stops
+    /// the vehicle at the reference. The position feedback acceleration (everything but the
+    /// reference's own a_d) is capped at twice this. Default 5 m/s².
+    pub pos_acc_max_mps2: f64,
     /// Attitude sliding-surface slope λ_R [1/s]: s_R = e_Ω + λ_R e_R. Default 12.
     pub att_lambda: f64,
     /// Attitude linear reaching gain K_R [1/s]. Default 12.
@@ -44,6 +53,12 @@ pub struct SmcConfig {
     pub att_ksw: f64,
     /// Attitude boundary layer Φ_R [rad/s]. Default 0.5.
     pub att_phi: f64,
+    /// Largest approach rate the attitude surface asks for [rad/s] (PX4 `MC_ROLLRATE_MAX`
+    /// 220°/s). Default 3 rad/s.
+    pub att_rate_max_radps: f64,
+    /// Braking angular acceleration of the attitude approach [rad/s²] (√(2 α |e_R|) between
+    /// the linear and the rate-limited part). Default 20 rad/s².
+    pub att_acc_max_radps2: f64,
     /// Attitude disturbance-estimate gain [1/s²]: d̂̇_M = J k_i s_R. Default 40.
     pub att_ki: f64,
     /// Attitude disturbance-estimate limit [N·m] (per axis). Default 2 N·m.
@@ -67,10 +82,14 @@ impl Default for SmcConfig {
             pos_ki: 12.0,
             pos_i_max_n: 15.0,
             pos_err_max_m: 2.0,
+            pos_vel_max_mps: 2.0,
+            pos_acc_max_mps2: 5.0,
             att_lambda: 12.0,
             att_k: 12.0,
             att_ksw: 3.0,
             att_phi: 0.5,
+            att_rate_max_radps: 3.0,
+            att_acc_max_radps2: 20.0,
             att_ki: 40.0,
             att_i_max_nm: 2.0,
             aw_tau_s: 0.2,
@@ -112,7 +131,7 @@ pub enum GainError {
 }
 
 /// The controller's parameters: names, units, ranges. Defaults are `SmcConfig::default()`.
-pub const SMC_PARAMS: [GainSpec; 16] = [
+pub const SMC_PARAMS: [GainSpec; 20] = [
     spec(
         "SMC_POS_LAM",
         "1/s",
@@ -145,6 +164,20 @@ pub const SMC_PARAMS: [GainSpec; 16] = [
     ),
     spec("SMC_POS_EMAX", "m", 0.05, 100.0, "Position error clamp"),
     spec(
+        "SMC_POS_VMAX",
+        "m/s",
+        0.1,
+        50.0,
+        "Position approach speed limit",
+    ),
+    spec(
+        "SMC_POS_AMAX",
+        "m/s^2",
+        0.5,
+        100.0,
+        "Position approach braking acceleration",
+    ),
+    spec(
         "SMC_ATT_LAM",
         "1/s",
         0.1,
@@ -171,6 +204,20 @@ pub const SMC_PARAMS: [GainSpec; 16] = [
         0.01,
         10.0,
         "Attitude boundary layer",
+    ),
+    spec(
+        "SMC_ATT_WMAX",
+        "rad/s",
+        0.1,
+        50.0,
+        "Attitude approach rate limit",
+    ),
+    spec(
+        "SMC_ATT_AMAX",
+        "rad/s^2",
+        0.5,
+        1000.0,
+        "Attitude approach braking acceleration",
     ),
     spec(
         "SMC_ATT_KI",
@@ -235,10 +282,14 @@ impl SmcConfig {
             "SMC_POS_KI" => &mut self.pos_ki,
             "SMC_POS_IMAX" => &mut self.pos_i_max_n,
             "SMC_POS_EMAX" => &mut self.pos_err_max_m,
+            "SMC_POS_VMAX" => &mut self.pos_vel_max_mps,
+            "SMC_POS_AMAX" => &mut self.pos_acc_max_mps2,
             "SMC_ATT_LAM" => &mut self.att_lambda,
             "SMC_ATT_K" => &mut self.att_k,
             "SMC_ATT_KSW" => &mut self.att_ksw,
             "SMC_ATT_PHI" => &mut self.att_phi,
+            "SMC_ATT_WMAX" => &mut self.att_rate_max_radps,
+            "SMC_ATT_AMAX" => &mut self.att_acc_max_radps2,
             "SMC_ATT_KI" => &mut self.att_ki,
             "SMC_ATT_IMAX" => &mut self.att_i_max_nm,
             "SMC_AW_TAU" => &mut self.aw_tau_s,

@@ -3,18 +3,26 @@
 //! Translation (NED, e_p = p − p_d, e_v = v − v_d; plant m v̇ = R F_b + m g e3 + D):
 //!
 //! ```text
-//! s_p = e_v + λ_p e_p
-//! F_w = m (a_d − g e3 − λ_p e_v − K_p s_p − k_p sat(s_p/Φ_p)) − d̂_F − D̂_drag(v)
+//! s_p = e_v + φ_p(e_p)                  φ(e) = ê min(λ|e|, √(2 a |e|), v_max)
+//! F_w = m (a_d − g e3 + clamp(−Dφ_p e_v − K_p s_p − k_p sat(s_p/Φ_p), 2 a_p)) − d̂_F − D̂_drag(v)
 //! F_b = R̂ᵀ F_w
 //! ```
+//!
+//! Near the reference φ(e) = λ e, the thesis's linear surface. Far from it (a raw step sent
+//! by a client, a large disturbance) the linear surface asked for an approach at λ|e| (12 m/s
+//! at the 2 m error clamp, 24 rad/s at a half-turn attitude error) and then for a braking of
+//! λ²|e|, several g: the rotors saturated, the allocator scaled the whole force down,
+//! gravity compensation with it, and the vehicle left the reference. The square-root part
+//! (see [`approach`]) asks for an approach the vehicle can stop from, and the feedback
+//! acceleration is capped at what the rotors can add to gravity compensation.
 //!
 //! (NED: gravity is +g e3, so hover needs −m g e3; the literature's "+g e3" is for z up.)
 //!
 //! Rotation (see [`super::attitude`] for e_R, e_Ω, ė_R; plant J Ω̇ = M − Ω × JΩ − K_Ω Ω + D_M):
 //!
 //! ```text
-//! s_R = e_Ω + λ_R e_R
-//! M   = Ω×JΩ − J(Ω^ R_eᵀΩ_d − R_eᵀΩ̇_d) − J λ_R ė_R − J K_R s_R − J k_R sat(s_R/Φ_R)
+//! s_R = e_Ω + φ_R(e_R)
+//! M   = Ω×JΩ − J(Ω^ R_eᵀΩ_d − R_eᵀΩ̇_d) − J Dφ_R ė_R − J K_R s_R − J k_R sat(s_R/Φ_R)
 //!       − d̂_M + K_Ω Ω
 //! ```
 //!
@@ -22,8 +30,9 @@
 //! the nominal model as the equivalent control. The disturbance estimates follow the adaptive
 //! law d̂̇ = m k_i s_p (J k_i s_R), i.e. V = ½ m sᵀs + ½ (D − d̂)²/(m k_i) decreases; they
 //! integrate only inside the boundary layer (conditional integration), are limited per axis,
-//! frozen while the allocator saturates in the corresponding channel, and bled by
-//! back-calculation toward the achieved wrench (anti-windup).
+//! frozen while the allocator saturates in the corresponding channel or the feedback
+//! acceleration is capped, and bled by back-calculation toward the achieved wrench
+//! (anti-windup).
 //!
 //! Failsafe modes: no valid attitude → zero wrench (the commander must not arm); no valid
 //! position → attitude control plus gravity compensation with the held disturbance estimate.
@@ -33,6 +42,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use super::attitude::{attitude_error, shortest_path_sign};
 use super::config::SmcConfig;
 use crate::allocation::{AllocationFeedback, saturation};
+use crate::guidance::smoother::clamp_norm;
 use crate::model::VehicleModel;
 use crate::types::{Estimate, PoseReference, Wrench};
 
@@ -153,6 +163,39 @@ fn in_layer(s: &Vector3<f64>, phi: f64) -> Vector3<f64> {
     s.map(|v| if v.abs() <= phi { v } else { 0.0 })
 }
 
+/// The approach term of a sliding surface, s = ė + φ(e), and its rate Dφ·ė.
+///
+/// φ(e) = g(|e|) ê with g(n) = min(λ n, √(2 a n), v_max): the linear surface of the thesis
+/// near zero (so small errors are controlled exactly as before), then the speed from which
+/// the braking acceleration `a` stops at the reference (the square-root controller of PX4's
+/// attitude and position loops, `PX4:src/lib/mathlib/math/Functions.hpp` and
+/// Lupashin et al. 2010's time-optimal stopping law), at most `v_max`. On the surface the
+/// error then closes at most at `v_max` and decelerates at most at `a`, which the vehicle
+/// can fly; the linear surface alone asked for λ times any error. The rate term is the
+/// exact derivative along e (g' = λ, a/g or 0) and g/n across it.
+fn approach(
+    e: &Vector3<f64>,
+    e_dot: &Vector3<f64>,
+    lambda: f64,
+    brake: f64,
+    v_max: f64,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let n = e.norm();
+    let linear = n * lambda;
+    let root = (2.0 * brake.max(0.0) * n).sqrt();
+    if !(linear > root || linear > v_max) {
+        return (e * lambda, e_dot * lambda);
+    }
+    let u = e / n;
+    let (g, dg) = if root <= v_max && root > 0.0 {
+        (root, brake / root)
+    } else {
+        (v_max, 0.0)
+    };
+    let along = u.dot(e_dot);
+    (u * g, u * (along * dg) + (e_dot - u * along) * (g / n))
+}
+
 fn finite3(v: &Vector3<f64>) -> bool {
     v.iter().all(|x| x.is_finite())
 }
@@ -270,6 +313,7 @@ impl SmcController {
             - self.state.force_dist_ned
             - self.model.drag_force(&est.v_ned) * c.drag_ff;
         let mut s_p = Vector3::zeros();
+        let mut accel_capped = false;
         if mode == ControlMode::Pose {
             let n = pos_error.norm();
             let e_p = if n > c.pos_err_max_m {
@@ -277,11 +321,21 @@ impl SmcController {
             } else {
                 pos_error
             };
-            s_p = vel_error + e_p * c.pos_lambda;
-            let acc = reference.a_ned
-                - vel_error * c.pos_lambda
-                - s_p * c.pos_k
-                - sat(&s_p, c.pos_phi) * c.pos_ksw;
+            let (approach, approach_dot) = approach(
+                &e_p,
+                &vel_error,
+                c.pos_lambda,
+                c.pos_acc_max_mps2,
+                c.pos_vel_max_mps,
+            );
+            s_p = vel_error + approach;
+            let feedback_acc = -approach_dot - s_p * c.pos_k - sat(&s_p, c.pos_phi) * c.pos_ksw;
+            // Ask for no more than the rotors can give: a raw error far away otherwise asks
+            // for several g, the allocator scales the whole force (gravity compensation
+            // with it) and the vehicle falls or climbs off the reference.
+            let cap = 2.0 * c.pos_acc_max_mps2;
+            accel_capped = feedback_acc.norm() > cap;
+            let acc = reference.a_ned + clamp_norm(feedback_acc, cap);
             f_w += acc * m;
         }
         let force_frd = est.q_ned_frd.inverse_transform_vector(&f_w);
@@ -299,9 +353,16 @@ impl SmcController {
             sign,
         );
         let omega = est.omega_frd;
-        let s_r = a.e_omega_frd + a.e_r_frd * c.att_lambda;
+        let (approach_r, approach_r_dot) = approach(
+            &a.e_r_frd,
+            &a.e_r_dot_frd,
+            c.att_lambda,
+            c.att_acc_max_radps2,
+            c.att_rate_max_radps,
+        );
+        let s_r = a.e_omega_frd + approach_r;
         let ang_acc = -(omega.cross(&a.omega_d_frd) - a.omega_dot_d_frd)
-            - a.e_r_dot_frd * c.att_lambda
+            - approach_r_dot
             - s_r * c.att_k
             - sat(&s_r, c.att_phi) * c.att_ksw;
         let torque_frd = omega.cross(&(j * omega)) + j * ang_acc - self.state.torque_dist_frd
@@ -319,7 +380,7 @@ impl SmcController {
             & (saturation::FORCE_REDUCED | saturation::TORQUE_REDUCED | saturation::THRUST_MAX)
             != 0;
         let torque_limited = sat_flags & saturation::TORQUE_REDUCED != 0;
-        let pos_frozen = !dt_ok || mode != ControlMode::Pose || force_limited;
+        let pos_frozen = !dt_ok || mode != ControlMode::Pose || force_limited || accel_capped;
         let att_frozen = !dt_ok || torque_limited;
         // Integrate only the components inside the boundary layer: during large transients
         // (reaching phase) s is far from zero for reasons the disturbance is not responsible
@@ -479,5 +540,43 @@ mod tests {
         let after_sat = c.state().force_dist_ned;
         assert!(after_sat.x < after_free.x, "{after_sat} vs {after_free}");
         assert!(after_sat.x >= 0.0);
+    }
+
+    #[test]
+    fn approach_is_linear_near_zero_and_limited_far_away_with_its_exact_rate() {
+        let (lam, a, vmax) = (6.0, 5.0, 2.0);
+        let e = Vector3::new(0.01, -0.02, 0.005);
+        let ed = Vector3::new(0.3, 0.1, -0.2);
+        assert_eq!(approach(&e, &ed, lam, a, vmax), (e * lam, ed * lam));
+        // Root part (|e| = 0.3 m: λ|e| = 1.8 > √(2·5·0.3) = 1.73 < v_max) and the limited part.
+        for e in [Vector3::new(0.3, 0.0, 0.0), Vector3::new(1.0, -2.0, 0.5)] {
+            let (g, gd) = approach(&e, &ed, lam, a, vmax);
+            let n = e.norm();
+            let expect = (lam * n).min((2.0 * a * n).sqrt()).min(vmax);
+            assert!((g.norm() - expect).abs() < 1e-12);
+            assert!(g.norm() < lam * n);
+            let h = 1e-7;
+            let (g1, _) = approach(&(e + ed * h), &ed, lam, a, vmax);
+            assert!(((g1 - g) / h - gd).norm() < 1e-5, "{gd}");
+        }
+    }
+
+    #[test]
+    fn a_far_raw_error_asks_for_a_bounded_force() {
+        let cfg = SmcConfig::default();
+        let mut c = SmcController::new(cfg, VehicleModel::default());
+        let m = c.model().mass_kg;
+        for p in [Vector3::new(3.0, 0.0, 0.0), Vector3::new(-6.0, 0.0, 8.0)] {
+            let mut e = est_at(UnitQuaternion::identity());
+            e.p_ned = p;
+            let r = PoseReference::hold(Vector3::zeros(), e.q_ned_frd);
+            let (w, s) = c.update(&r, &e, 0.004);
+            let weight = Vector3::new(0.0, 0.0, -c.model().weight_n());
+            let extra = (w.force_frd - weight).norm() / m;
+            assert!(extra <= 2.0 * cfg.pos_acc_max_mps2 + 1e-9, "{extra} m/s²");
+            // The surface asks for the limited approach speed, not λ·|e|.
+            assert!((s.s_pos_ned.norm() - cfg.pos_vel_max_mps).abs() < 1e-9);
+            assert!(s.integrators_frozen);
+        }
     }
 }
