@@ -12,12 +12,15 @@
 //! - Mission: the onboard executor ([`mission_exec`]).
 //!
 //! All step-like targets pass through the [`smoother`], so the controller always receives a
-//! reference with consistent velocity, acceleration and rate feed-forward.
+//! reference with consistent velocity, acceleration and rate feed-forward; so do offboard
+//! setpoints that carry derivatives but jump away from the reference ([`step_shaping`]), as
+//! PX4 runs every position setpoint through its trajectory generator.
 
 pub mod land_detector;
 pub mod mission_exec;
 pub mod offboard;
 pub mod smoother;
+pub mod step_shaping;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -26,12 +29,15 @@ use crate::types::{Estimate, PoseReference};
 use mission_exec::MissionExecutor;
 use offboard::OffboardInputs;
 use smoother::{Smoother, SmootherConfig};
+use step_shaping::{StepConfig, StepShaper};
 
 /// Guidance limits (Copy; built from parameters).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GuidanceConfig {
     /// Reference shaping limits.
     pub smoother: SmootherConfig,
+    /// When an offboard setpoint with derivatives is a jump to shape ([`step_shaping`]).
+    pub steps: StepConfig,
     /// Climb speed in take-off [m/s] (PX4 `MPC_TKO_SPEED`, 1.5 m/s; gentler here).
     pub takeoff_speed_mps: f64,
     /// Descent speed in Land [m/s] (PX4 `MPC_LAND_SPEED`, 0.7 m/s).
@@ -48,6 +54,7 @@ impl Default for GuidanceConfig {
     fn default() -> Self {
         Self {
             smoother: SmootherConfig::default(),
+            steps: StepConfig::default(),
             takeoff_speed_mps: 1.0,
             land_speed_mps: 0.7,
             takeoff_alt_m: 2.5,
@@ -74,6 +81,7 @@ pub struct GuidanceStatus {
 #[derive(Debug, Clone)]
 pub struct Guidance {
     smoother: Smoother,
+    steps: StepShaper,
     last_mode: Option<FlightMode>,
     hold_p_ned: Vector3<f64>,
     hold_q_ned_frd: UnitQuaternion<f64>,
@@ -89,6 +97,7 @@ impl Guidance {
     pub fn new() -> Self {
         Self {
             smoother: Smoother::new(Vector3::zeros(), UnitQuaternion::identity()),
+            steps: StepShaper::new(),
             last_mode: None,
             hold_p_ned: Vector3::zeros(),
             hold_q_ned_frd: UnitQuaternion::identity(),
@@ -161,6 +170,7 @@ impl Guidance {
             }
             if mode == FlightMode::Offboard {
                 offboard::enter(&mut self.hold_p_ned, est);
+                self.steps.reset();
             }
         }
         let sm = &cfg.smoother;
@@ -206,18 +216,15 @@ impl Guidance {
                     &mut self.hold_q_ned_frd,
                     dt_s,
                 );
-                let mut r = *self.smoother.update(sm, &t.p_ned, &t.q_ned_frd, None, dt_s);
-                if let Some((p, v, a)) = t.translation {
-                    r.p_ned = p;
-                    r.v_ned = v;
-                    r.a_ned = a;
-                }
-                if let Some((q, w, w_dot)) = t.rotation {
-                    r.q_ned_frd = q;
-                    r.omega_frd = w;
-                    r.omega_dot_frd = w_dot;
-                }
-                self.smoother.set(r);
+                // Channel by channel: the smoother toward the held target, or the setpoint's
+                // own trajectory as given, or, when that jumped, shaped (step_shaping).
+                let st = &cfg.steps;
+                let tr = t.translation.map(|x| (x, t.translation_time_us));
+                let rot = t.rotation.map(|x| (x, t.rotation_time_us));
+                self.steps
+                    .translate(st, sm, &mut self.smoother, &t.p_ned, tr, now_us, dt_s);
+                self.steps
+                    .rotate(st, sm, &mut self.smoother, &t.q_ned_frd, rot, now_us, dt_s);
             }
             FlightMode::Mission => {
                 let (target, st) = self.mission.update(

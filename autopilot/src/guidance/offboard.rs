@@ -5,7 +5,8 @@
 //! independently (DESIGN §6); a full pose setpoint (AIRBALL_POSE_SETPOINT) wins over both.
 //! Step-like targets (position without velocity, attitude without rates) are shaped by the
 //! smoother; targets that carry their own derivatives are flown as given (the sender shaped
-//! them, e.g. `airball fly`).
+//! them, e.g. `airball fly`) unless they jump away from the reference, which
+//! [`super::step_shaping`] then shapes as a step.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -88,6 +89,10 @@ pub struct OffboardTargets {
     pub translation: Option<(Vector3<f64>, Vector3<f64>, Vector3<f64>)>,
     /// Rotation to fly as given (q, Ω_d, Ω̇_d), overriding the smoother.
     pub rotation: Option<(UnitQuaternion<f64>, Vector3<f64>, Vector3<f64>)>,
+    /// Receive time of the setpoint behind `translation` [µs] (0 without one).
+    pub translation_time_us: u64,
+    /// Receive time of the setpoint behind `rotation` [µs] (0 without one).
+    pub rotation_time_us: u64,
 }
 
 /// On entering offboard, hold where the vehicle is until a setpoint says otherwise.
@@ -121,9 +126,12 @@ pub fn targets(
             q_ned_frd: r.q_ned_frd,
             translation: Some((r.p_ned, r.v_ned, r.a_ned)),
             rotation: Some((r.q_ned_frd, r.omega_frd, r.omega_dot_frd)),
+            translation_time_us: p.time_us,
+            rotation_time_us: p.time_us,
         };
     }
     let mut translation = None;
+    let translation_time_us = pos.map_or(0, |s| s.time_us);
     if let Some(s) = pos {
         let t = s.value;
         let mut v_ff = Vector3::zeros();
@@ -157,6 +165,7 @@ pub fn targets(
         }
     }
     let mut rotation = None;
+    let rotation_time_us = att.map_or(0, |s| s.time_us);
     if let Some(s) = att {
         match (s.value.q_ned_frd, s.value.omega_frd) {
             (Some(q), Some(w)) => {
@@ -176,5 +185,7 @@ pub fn targets(
         q_ned_frd: *hold_q_ned_frd,
         translation,
         rotation,
+        translation_time_us,
+        rotation_time_us,
     }
 }

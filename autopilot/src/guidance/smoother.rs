@@ -75,20 +75,72 @@ impl Smoother {
         speed_limit_mps: Option<f64>,
         dt_s: f64,
     ) -> &PoseReference {
+        let vmax = speed_limit_mps.unwrap_or(cfg.max_speed_mps);
+        self.translate(cfg, target_p_ned, &Vector3::zeros(), vmax, dt_s);
+        self.rotate(cfg, target_q_ned_frd, &Vector3::zeros(), dt_s);
+        &self.reference
+    }
+
+    /// Translation toward a moving target (position and velocity): the same tracker with the
+    /// target's velocity as feed-forward, so that the limits bound the motion *relative* to
+    /// the target (speed of approach, change of that speed) and the reference joins a moving
+    /// stream instead of lagging it. With a target at rest this is [`update`](Self::update)'s
+    /// translation at the configured speed, bit for bit.
+    pub fn translate_ff(
+        &mut self,
+        cfg: &SmootherConfig,
+        target_p_ned: &Vector3<f64>,
+        target_v_ned: &Vector3<f64>,
+        dt_s: f64,
+    ) {
+        self.translate(cfg, target_p_ned, target_v_ned, cfg.max_speed_mps, dt_s);
+    }
+
+    /// Rotation toward a target attitude turning at `target_omega_frd` (target body frame),
+    /// the limits bounding the rate of approach (as [`translate_ff`](Self::translate_ff)).
+    pub fn rotate_ff(
+        &mut self,
+        cfg: &SmootherConfig,
+        target_q_ned_frd: &UnitQuaternion<f64>,
+        target_omega_frd: &Vector3<f64>,
+        dt_s: f64,
+    ) {
+        self.rotate(cfg, target_q_ned_frd, target_omega_frd, dt_s);
+    }
+
+    fn translate(
+        &mut self,
+        cfg: &SmootherConfig,
+        target_p_ned: &Vector3<f64>,
+        target_v_ned: &Vector3<f64>,
+        vmax: f64,
+        dt_s: f64,
+    ) {
         let r = &mut self.reference;
-        let vmax = speed_limit_mps.unwrap_or(cfg.max_speed_mps).max(0.01);
+        let vmax = vmax.max(0.01);
         // Velocity command from the position error, limited, then acceleration toward it.
         let wn = cfg.omega_n_radps;
-        let v_cmd = clamp_norm((target_p_ned - r.p_ned) * (wn / 2.0), vmax);
+        let v_cmd = target_v_ned + clamp_norm((target_p_ned - r.p_ned) * (wn / 2.0), vmax);
         let a = clamp_norm((v_cmd - r.v_ned) * (2.0 * wn), cfg.max_accel_mps2);
         r.p_ned += r.v_ned * dt_s + a * (0.5 * dt_s * dt_s);
         r.v_ned += a * dt_s;
         r.a_ned = a;
+    }
 
-        // Rotation: geodesic rate command in the reference body frame.
+    fn rotate(
+        &mut self,
+        cfg: &SmootherConfig,
+        target_q_ned_frd: &UnitQuaternion<f64>,
+        target_omega_frd: &Vector3<f64>,
+        dt_s: f64,
+    ) {
+        let r = &mut self.reference;
+        // Rotation: geodesic rate command in the reference body frame, plus the target's own
+        // rate seen from the reference frame.
         let q_err = r.q_ned_frd.inverse() * target_q_ned_frd;
         let e_frd = q_err.scaled_axis();
-        let w_cmd = clamp_norm(e_frd * cfg.att_gain_per_s, cfg.max_rate_radps);
+        let w_cmd = q_err.transform_vector(target_omega_frd)
+            + clamp_norm(e_frd * cfg.att_gain_per_s, cfg.max_rate_radps);
         let dw = clamp_norm(w_cmd - r.omega_frd, cfg.max_ang_accel_radps2 * dt_s);
         let w_new = r.omega_frd + dw;
         r.omega_dot_frd = dw / dt_s.max(1e-9);
@@ -96,7 +148,6 @@ impl Smoother {
         let w_mid = (r.omega_frd + w_new) * 0.5;
         r.q_ned_frd *= UnitQuaternion::from_scaled_axis(w_mid * dt_s);
         r.omega_frd = w_new;
-        &self.reference
     }
 
     /// Overwrite the reference (offboard full-pose input is already shaped by the sender).
