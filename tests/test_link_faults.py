@@ -295,10 +295,9 @@ def test_autopilot_killed_on_ground_restarts_with_its_parameters_and_flies(stack
     assert v.land() == M.MAV_RESULT_ACCEPTED
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "GAP (mission/protocol.rs, reported): missions live only in memory; a restarted autopilot "
-    "has an empty plan (PX4 keeps its mission in dataman across reboots)"))
 def test_autopilot_killed_on_ground_keeps_its_mission(stack, vehicle):
+    """PX4 keeps its plan in dataman across reboots; ours is in `<params>.mission`, written
+    before the MISSION_ACK leaves, so a SIGKILL right after the upload loses nothing."""
     v = vehicle
     it = gcs.mission_item_int
     plan = [it(0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 2.5, (0, 0, 0, float("nan"))),
@@ -313,3 +312,4 @@ def test_autopilot_killed_on_ground_keeps_its_mission(stack, vehicle):
     assert got is not None and len(got) == len(plan), \
         f"mission after restart: {None if got is None else len(got)} items, {len(plan)} uploaded"
     assert [g.command for g in got] == [p["command"] for p in plan]
+    assert [(g.x, g.y, g.z) for g in got] == [(p["x"], p["y"], p["z"]) for p in plan]

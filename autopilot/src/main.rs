@@ -25,6 +25,7 @@ use autopilot::link::signing_store::path_for_params;
 use autopilot::link::{
     GcsServer, GeoPoint, LinkConfig, SetupLink, SigningLoad, SigningStore, UdpEndpoint,
 };
+use autopilot::mission::{MissionFile, MissionLoad, mission_path_for_params};
 use autopilot::params::{LoadOutcome, ParamPersistence, ParamStore};
 use autopilot::plant::geo::Home;
 use autopilot::plant::{PlantLink, PlantLinkConfig, PlantSpec};
@@ -200,6 +201,25 @@ fn run() -> Result<ExitCode> {
     let stored = signing_load.stored();
     let mut server = GcsServer::new(links, store, persistence).context("MAVLink links")?;
     server.core_mut().install_signing(signing_store, stored);
+    let (mission_file, mission_load) = match &cfg.params {
+        Some(p) => MissionFile::open(
+            mission_path_for_params(p),
+            &home,
+            links.core.mission.max_range_m,
+        ),
+        None => (MissionFile::disabled(), MissionLoad::Disabled),
+    };
+    let plans = match mission_load {
+        MissionLoad::Loaded(plans) => Some(*plans),
+        MissionLoad::Failed(e) => {
+            eprintln!("airball-autopilot: mission file unusable ({e}); plans start empty");
+            None
+        }
+        MissionLoad::Disabled | MissionLoad::NoFile => None,
+    };
+    server
+        .core_mut()
+        .install_mission_file(mission_file, plans, &mut rt);
 
     let mut plant_cfg = PlantLinkConfig::for_instance(u8::try_from(cfg.instance).unwrap_or(0));
     plant_cfg.home = Home {

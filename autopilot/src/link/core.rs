@@ -233,6 +233,26 @@ impl GcsCore {
         self.vehicle_touched = false;
     }
 
+    /// Write accepted parameter and mission changes before anything queued (their
+    /// PARAM_VALUE and MISSION_ACK acknowledgements among it) can be sent.
+    pub(super) fn save_pending(&mut self) {
+        self.params.save_pending(&mut self.out);
+        if let Some(e) = self.mission.save_pending() {
+            self.out.status_text(Dest::All, Severity::Error, &e);
+        }
+    }
+
+    /// Store plans in `file` from now on and fly `plans` (read from it at start) as if just
+    /// uploaded ([`MissionProtocol::restore`]).
+    pub fn install_mission_file(
+        &mut self,
+        file: crate::mission::MissionFile,
+        plans: Option<crate::mission::Plans>,
+        vehicle: &mut dyn VehicleApi,
+    ) {
+        self.mission.restore(file, plans, vehicle);
+    }
+
     /// Count a framing error on `link`.
     pub fn frame_error(&mut self, link: LinkId, e: FrameError) {
         let Some(l) = self.links.get_mut(link) else {
@@ -494,7 +514,7 @@ impl GcsCore {
     pub fn finish(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
         // One write for all of this poll's accepted PARAM_SETs, before their acknowledgements
         // can leave (`drain_frames` checks again for callers that skip `finish`).
-        self.params.save_pending(&mut self.out);
+        self.save_pending();
         self.relay_plant_acks(now_us, vehicle);
         if self.vehicle_touched {
             self.snap = vehicle.snapshot();

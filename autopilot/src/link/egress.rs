@@ -47,8 +47,8 @@ impl GcsCore {
     /// Frame everything queued and hand each frame to `emit` with its link: one frame per link
     /// the message goes to, with that link's sequence number, signed while a key is set.
     pub fn drain_frames(&mut self, mut emit: impl FnMut(LinkId, &[u8])) {
-        // Accepted parameter changes reach the file before their PARAM_VALUE leaves.
-        self.params.save_pending(&mut self.out);
+        // Accepted parameter and plan changes reach their files before their acks leave.
+        self.save_pending();
         let (sys, comp) = (self.cfg.system_id, self.cfg.component_id);
         let signing = self.guard.signing_mut();
         let buf = &mut self.tx_buf;

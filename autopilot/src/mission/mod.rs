@@ -7,7 +7,9 @@
 //! [`MissionItem::attitude`]) for execution. See `protocol` for the behaviour and its sources.
 
 mod item;
+mod persist;
 mod protocol;
 
 pub use item::{ItemError, ItemMsg, MissionItem, MissionType, cmd, frame, plan_crc};
+pub use persist::{MissionFile, MissionFileStats, MissionLoad, Plans, mission_path_for_params};
 pub use protocol::{MissionConfig, MissionProtocol, MissionStats, result};

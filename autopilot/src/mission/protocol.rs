@@ -20,6 +20,7 @@ use mavlink_ext::airball::{
 };
 
 use super::item::{ItemMsg, MissionItem, MissionType, plan_crc};
+use super::persist::{MissionFile, Plans};
 use crate::link::geo::GeoPoint;
 use crate::link::outbox::{Dest, LinkId, Outbox};
 use crate::link::vehicle::{Severity, VehicleApi};
@@ -105,6 +106,10 @@ pub struct MissionProtocol {
     upload: Option<Upload>,
     current_due: bool,
     stats: MissionStats,
+    /// Where accepted plans are stored across restarts.
+    file: MissionFile,
+    /// A plan changed since the last [`Self::save_pending`].
+    unsaved: bool,
 }
 
 fn mav_type(t: MissionType) -> MavMissionType {
@@ -132,7 +137,45 @@ impl MissionProtocol {
             upload: None,
             current_due: false,
             stats: MissionStats::default(),
+            file: MissionFile::disabled(),
+            unsaved: false,
         }
+    }
+
+    /// Store plans in `file` from now on, and take `plans` (read from it at start) as if they
+    /// had just been uploaded: the vehicle gets the mission. A plan the vehicle refuses stays
+    /// empty.
+    pub fn restore(
+        &mut self,
+        file: MissionFile,
+        plans: Option<Plans>,
+        vehicle: &mut dyn VehicleApi,
+    ) {
+        self.file = file;
+        for (i, items) in plans.into_iter().flatten().enumerate() {
+            let t = [MissionType::Mission, MissionType::Fence, MissionType::Rally][i];
+            if !items.is_empty() {
+                self.commit(t, items, vehicle);
+            }
+        }
+        // What was read is what is on disk.
+        self.unsaved = false;
+        self.current_due = false;
+    }
+
+    /// Write the plans to the file if one changed since the last call. The caller runs this
+    /// before it sends its outbox, so that a MISSION_ACK accepting a plan leaves only once the
+    /// plan is on disk. Returns the error text when the write failed.
+    pub fn save_pending(&mut self) -> Option<String> {
+        if !std::mem::take(&mut self.unsaved) {
+            return None;
+        }
+        self.file.save(&self.plans).err()
+    }
+
+    /// The mission file (path, counters).
+    pub fn file(&self) -> &MissionFile {
+        &self.file
     }
 
     /// The stored plan of a type.
@@ -251,6 +294,7 @@ impl MissionProtocol {
         self.ids[t.index()] = plan_crc(&items);
         self.plans[t.index()] = items;
         self.current_due = true;
+        self.unsaved = true;
         self.stats.uploads_accepted += 1;
         result::ACCEPTED
     }
