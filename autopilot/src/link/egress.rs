@@ -86,6 +86,18 @@ impl GcsCore {
         let ms = (now_us / 1000) as u32;
         let misses = u64::from(self.snap.controller.deadline_misses);
         let poll_max = std::mem::take(&mut self.poll_max_us);
+        // Vehicle-wide refusals (every link): setpoints, parameter sets, mission uploads and
+        // commands the vehicle does not implement.
+        let p = self.params.stats();
+        let refusals = [
+            ("SP_REFUSE", self.offboard.refused_total()),
+            (
+                "PRM_REFUSE",
+                p.set_out_of_range + p.set_wrong_type + p.set_unknown,
+            ),
+            ("MIS_REFUSE", self.mission.stats().uploads_failed),
+            ("CMD_UNSUP", self.commands.unsupported),
+        ];
         for i in 0..self.links.len() {
             let rx = self.links[i].rx;
             let mut send = |name: &str, v: u64| self.out.send(Dest::Link(i), &named(ms, name, v));
@@ -97,6 +109,9 @@ impl GcsCore {
             send("RX_BAD", rx.bad_crc + rx.malformed + rx.unknown_msg);
             send("SG_REFUSE", rx.signing_refused());
             send("ID_REFUSE", rx.refused_foreign_system);
+            for (name, v) in refusals {
+                send(name, v);
+            }
             for (name, v) in [
                 ("SG_UNSIGN", rx.refused_unsigned),
                 ("SG_BADSIG", rx.refused_bad_signature),

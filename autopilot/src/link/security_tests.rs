@@ -437,14 +437,10 @@ fn one_datagram_dispatches_at_most_the_frame_cap() {
     assert_eq!(r.veh.gcs_heartbeats.len(), 128);
 }
 
-#[test]
-fn loop_health_goes_out_as_named_value_ints_once_a_second() {
-    let mut r = active_rig();
-    r.veh.snap.controller.deadline_misses = 3;
-    let f = r.frame(255, &arm(), false);
-    r.poll(&[(GCS, f)]);
+/// (link, name, value) of every NAMED_VALUE_INT sent in `polls` empty polls.
+fn named_values(r: &mut Rig, polls: usize) -> Vec<(usize, String, i32)> {
     let mut got = Vec::new();
-    for _ in 0..300 {
+    for _ in 0..polls {
         let (_, sent) = r.poll(&[]);
         for s in sent.iter().filter(|s| s.msg_id == 252) {
             let name = String::from_utf8_lossy(&s.payload[8..18])
@@ -453,6 +449,42 @@ fn loop_health_goes_out_as_named_value_ints_once_a_second() {
             got.push((s.link, name, Reader(&s.payload).i32(4)));
         }
     }
+    got
+}
+
+#[test]
+fn refusals_of_parameters_and_commands_are_in_the_health_report_on_every_link() {
+    let mut r = Rig::new();
+    r.set_param(GCS, 255, "NO_SUCH_PARAM", 1, false);
+    let mut w = Writer::default();
+    for v in [0.0f32; 7] {
+        w.f32(v);
+    }
+    // MAV_CMD 31000 (a user command) is implemented by nobody.
+    w.u16(31000).u8(1).u8(1).u8(0);
+    let f = r.frame(255, &Payload::from_raw(76, &w.0), false);
+    r.poll(&[(API, f)]);
+    let got = named_values(&mut r, 300);
+    let has = |l, n: &str, v| got.iter().any(|g| g.0 == l && g.1 == n && g.2 == v);
+    for link in [GCS, API] {
+        assert!(
+            has(link, "PRM_REFUSE", 1) && has(link, "CMD_UNSUP", 1),
+            "{got:?}"
+        );
+        assert!(
+            has(link, "SP_REFUSE", 0) && has(link, "MIS_REFUSE", 0),
+            "{got:?}"
+        );
+    }
+}
+
+#[test]
+fn loop_health_goes_out_as_named_value_ints_once_a_second() {
+    let mut r = active_rig();
+    r.veh.snap.controller.deadline_misses = 3;
+    let f = r.frame(255, &arm(), false);
+    r.poll(&[(GCS, f)]);
+    let got = named_values(&mut r, 300);
     let has = |l, n: &str, v| got.iter().any(|g| g.0 == l && g.1 == n && g.2 == v);
     assert!(has(GCS, "DL_MISS", 3), "{got:?}");
     assert!(has(GCS, "SG_UNSIGN", 1) && has(GCS, "SG_REFUSE", 1));
