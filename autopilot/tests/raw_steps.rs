@@ -273,3 +273,35 @@ fn unshaped_raw_steps_saturate_the_controller_without_diverging() {
     assert!(f.arrival_s.is_some_and(|t| t < 8.0), "180°: {f:?}");
     assert!(f.max_dist_m < 1.0, "180°: {f:?}");
 }
+
+#[test]
+fn a_raw_velocity_step_is_ramped_and_then_flown() {
+    let (mut rig, _) = hover();
+    // SET_POSITION_TARGET_LOCAL_NED velocity only, 2 m/s north, from a hover.
+    let sp = PositionTarget {
+        v_ned: [Some(2.0), Some(0.0), Some(0.0)],
+        yaw_rad: Some(0.0),
+        ..PositionTarget::default()
+    };
+    let (mut peak, mut peak_att) = (0.0f64, 0.0f64);
+    let mut v_end = Vector3::zeros();
+    for k in 0..2500 {
+        let now = rig.now_us();
+        rig.vehicle.set_position_target(now, sp);
+        rig.tick();
+        let t = rig.truth();
+        peak = peak.max(t.v_ned.norm());
+        peak_att = peak_att.max(t.q_ned_frd.angle().to_degrees());
+        if k > 2250 {
+            v_end = t.v_ned;
+        }
+    }
+    println!("velocity step: peak {peak:.2} m/s, attitude {peak_att:.2}°, end {v_end:.3?}");
+    assert!(
+        (v_end - Vector3::new(2.0, 0.0, 0.0)).norm() < 0.05,
+        "{v_end}"
+    );
+    // Ramped at the smoother's acceleration, without overshooting the commanded speed.
+    assert!(peak < 2.1, "peak {peak:.2} m/s");
+    assert!(peak_att < 5.0, "attitude {peak_att:.2}°");
+}

@@ -225,6 +225,15 @@ impl Guidance {
                     .translate(st, sm, &mut self.smoother, &t.p_ned, tr, now_us, dt_s);
                 self.steps
                     .rotate(st, sm, &mut self.smoother, &t.q_ned_frd, rot, now_us, dt_s);
+                if self.steps.shaping_translation() {
+                    // A velocity step being ramped: the integrated position starts from the
+                    // reference instead of running ahead of it at the new speed (which the
+                    // reference would then catch up with, overshooting the speed).
+                    let p = self.smoother.reference().p_ned;
+                    for i in (0..3).filter(|&i| t.velocity_only[i]) {
+                        self.hold_p_ned[i] = p[i];
+                    }
+                }
             }
             FlightMode::Mission => {
                 let (target, st) = self.mission.update(

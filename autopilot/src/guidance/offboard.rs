@@ -91,6 +91,8 @@ pub struct OffboardTargets {
     pub rotation: Option<(UnitQuaternion<f64>, Vector3<f64>, Vector3<f64>)>,
     /// Receive time of the setpoint behind `translation` [µs] (0 without one).
     pub translation_time_us: u64,
+    /// Axes whose position is integrated from a velocity-only setpoint.
+    pub velocity_only: [bool; 3],
     /// Receive time of the setpoint behind `rotation` [µs] (0 without one).
     pub rotation_time_us: u64,
 }
@@ -128,10 +130,12 @@ pub fn targets(
             rotation: Some((r.q_ned_frd, r.omega_frd, r.omega_dot_frd)),
             translation_time_us: p.time_us,
             rotation_time_us: p.time_us,
+            velocity_only: [false; 3],
         };
     }
     let mut translation = None;
     let translation_time_us = pos.map_or(0, |s| s.time_us);
+    let mut velocity_only = [false; 3];
     if let Some(s) = pos {
         let t = s.value;
         let mut v_ff = Vector3::zeros();
@@ -153,7 +157,10 @@ pub fn targets(
             }
             a_ff[i] = t.a_ned[i].unwrap_or(0.0);
         }
-        let any_velocity_only = (0..3).any(|i| t.p_ned[i].is_none() && t.v_ned[i].is_some());
+        for (i, only) in velocity_only.iter_mut().enumerate() {
+            *only = t.p_ned[i].is_none() && t.v_ned[i].is_some();
+        }
+        let any_velocity_only = velocity_only.iter().any(|&b| b);
         if all_with_velocity || any_velocity_only {
             translation = Some((*hold_p_ned, v_ff, a_ff));
         }
@@ -187,5 +194,6 @@ pub fn targets(
         rotation,
         translation_time_us,
         rotation_time_us,
+        velocity_only,
     }
 }
