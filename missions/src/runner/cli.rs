@@ -15,6 +15,20 @@ pub enum Speed {
     Max,
 }
 
+/// The lockstep spin [`ProcessArgs::spin_us`] defaults to when the speed is `max` [µs].
+pub const MAX_SPEED_SPIN_US: u64 = 50;
+
+impl ProcessArgs {
+    /// The lockstep spin for both processes at `speed` [µs]: as given, else
+    /// [`MAX_SPEED_SPIN_US`] when unpaced and none when paced.
+    pub fn spin_us_at(&self, speed: Speed) -> u64 {
+        self.spin_us.unwrap_or(match speed {
+            Speed::Max => MAX_SPEED_SPIN_US,
+            Speed::Factor(_) => 0,
+        })
+    }
+}
+
 impl fmt::Display for Speed {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -94,6 +108,13 @@ pub struct ProcessArgs {
     /// Autopilot parameter file [default: params.toml in the run directory].
     #[arg(long, value_name = "FILE")]
     pub params: Option<PathBuf>,
+    /// Spin this long [µs] in the simulator and the autopilot waiting for each other before
+    /// blocking [default: 50 at `--speed-factor max`, else 0]. On a virtual machine waking an
+    /// idle CPU costs tens of µs per exchange; spinning keeps the lockstep off the idle path
+    /// (`missions/benches/e2e_mavlink.rs`: 51× → 155× real time on an idle 2-vCPU VM), but
+    /// loses when other work competes for the cores.
+    #[arg(long, value_name = "US")]
+    pub spin_us: Option<u64>,
     /// Extra argument for airball-sitl (repeatable), e.g. `--sitl-arg=--rate --sitl-arg=2000`.
     #[arg(long = "sitl-arg", value_name = "ARG", allow_hyphen_values = true)]
     pub sitl_args: Vec<String>,

@@ -94,12 +94,18 @@ fn sitl_args(procs: &ProcessArgs, speed: Speed, gate: Option<std::net::SocketAdd
     if let Some(g) = gate {
         a.extend(["--gate".into(), g.to_string()]);
     }
+    a.extend(["--spin-us".into(), procs.spin_us_at(speed).to_string()]);
     a.extend(procs.sitl_args.iter().cloned());
     a
 }
 
 /// Arguments of `airball-autopilot`.
-fn autopilot_args(procs: &ProcessArgs, params: &Path, gcs_remote: Option<String>) -> Vec<String> {
+fn autopilot_args(
+    procs: &ProcessArgs,
+    speed: Speed,
+    params: &Path,
+    gcs_remote: Option<String>,
+) -> Vec<String> {
     let mut a = vec![
         "--instance".into(),
         procs.instance.to_string(),
@@ -111,6 +117,10 @@ fn autopilot_args(procs: &ProcessArgs, params: &Path, gcs_remote: Option<String>
     if let Some(g) = gcs_remote {
         a.extend(["--gcs-remote".into(), g]);
     }
+    a.extend([
+        "--plant-spin-us".into(),
+        procs.spin_us_at(speed).to_string(),
+    ]);
     a.extend(procs.autopilot_args.iter().cloned());
     a
 }
@@ -162,7 +172,7 @@ pub fn sim(args: &SimArgs, interrupted: &AtomicBool) -> anyhow::Result<()> {
         &mut group,
         &dir,
         sitl_args(&args.procs, args.speed_factor, None),
-        autopilot_args(&args.procs, &params, None),
+        autopilot_args(&args.procs, args.speed_factor, &params, None),
         interrupted,
     )?;
     let i = ports.instance;
@@ -300,7 +310,7 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
         &mut group,
         &dir,
         sitl_args(&args.procs, args.speed_factor, gate_addr),
-        autopilot_args(&args.procs, &params, gcs),
+        autopilot_args(&args.procs, args.speed_factor, &params, gcs),
         interrupted,
     ) {
         // A run that never flew still says why in its directory.
