@@ -11,7 +11,7 @@
 //!
 //! Options after `--`: `--runs N` (default 3), `--mission FILE`, `--instance I` (default 79),
 //! `--keep` (keep the run directories), and anything after `--fly` is passed to `airball fly`
-//! (e.g. `--fly --sitl-arg=--spin-us --sitl-arg=50`).
+//! (e.g. `--fly --spin-us 0` to measure both processes blocking instead of spinning first).
 //!
 //! Not part of the test suite: it measures the machine as much as the code. Run it on an idle
 //! machine, or with the other load `nice`d, and compare medians.
