@@ -20,6 +20,17 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// PARAM_SET `name` = `value` (REAL32) from the test client.
+fn param_set(name: &[u8], value: f32) -> autopilot::link::RxFrame {
+    let mut w = Writer::default();
+    w.f32(value).u8(1).u8(1);
+    let mut id = [0u8; 16];
+    id[..name.len()].copy_from_slice(name);
+    w.0.extend_from_slice(&id);
+    w.u8(9);
+    autopilot::link::RxFrame::from_raw(CLIENT.0, CLIENT.1, 23, &w.0)
+}
+
 #[test]
 fn save_then_reload_round_trips_non_default_values() {
     let dir = scratch("roundtrip");
@@ -107,15 +118,7 @@ fn changes_through_the_protocol_persist() {
     let (persistence, outcome) = ParamPersistence::open(&path, &mut s);
     assert!(matches!(outcome, LoadOutcome::NoFile));
     let mut h = Harness::with(CoreConfig::default(), s, persistence);
-    let mut w = Writer::default();
-    w.f32(4.0).u8(1).u8(1);
-    let mut id = [0u8; 16];
-    id[..15].copy_from_slice(b"MIS_TAKEOFF_ALT");
-    w.0.extend_from_slice(&id);
-    w.u8(9);
-    h.send(autopilot::link::RxFrame::from_raw(
-        CLIENT.0, CLIENT.1, 23, &w.0,
-    ));
+    h.send(param_set(b"MIS_TAKEOFF_ALT", 4.0));
     let mut back = ParamStore::new();
     load_file(&path, &mut back).unwrap();
     assert_eq!(back.get_f32("MIS_TAKEOFF_ALT"), Some(4.0));
@@ -155,22 +158,10 @@ fn a_burst_of_sets_in_one_poll_is_written_once_before_it_is_acknowledged() {
     let mut s = ParamStore::new();
     let (persistence, _) = ParamPersistence::open(&path, &mut s);
     let mut h = Harness::with(CoreConfig::default(), s, persistence);
-    let set = |name: &[u8], value: f32| {
-        let mut w = Writer::default();
-        w.f32(value).u8(1).u8(1);
-        let mut id = [0u8; 16];
-        id[..name.len()].copy_from_slice(name);
-        w.0.extend_from_slice(&id);
-        w.u8(9);
-        (
-            0,
-            autopilot::link::RxFrame::from_raw(CLIENT.0, CLIENT.1, 23, &w.0),
-        )
-    };
     let frames = vec![
-        set(b"MIS_TAKEOFF_ALT", 4.0),
-        set(b"COM_OF_LOSS_T", 0.5),
-        set(b"MPC_LAND_SPEED", 0.4),
+        (0, param_set(b"MIS_TAKEOFF_ALT", 4.0)),
+        (0, param_set(b"COM_OF_LOSS_T", 0.5)),
+        (0, param_set(b"MPC_LAND_SPEED", 0.4)),
     ];
     h.core.step(h.now_us, &frames, &mut h.veh);
     let saves = h.core.param_protocol().persistence().stats().saves;

@@ -49,7 +49,9 @@ struct StoredPlans {
     rally: Vec<StoredItem>,
 }
 
-const TYPES: [MissionType; 3] = [MissionType::Mission, MissionType::Fence, MissionType::Rally];
+/// The plan types in [`Plans`] order.
+pub(super) const TYPES: [MissionType; 3] =
+    [MissionType::Mission, MissionType::Fence, MissionType::Rally];
 
 fn to_stored(items: &[MissionItem]) -> Vec<StoredItem> {
     items

@@ -20,7 +20,7 @@ use mavlink_ext::airball::{
 };
 
 use super::item::{ItemMsg, MissionItem, MissionType, plan_crc};
-use super::persist::{MissionFile, Plans};
+use super::persist::{MissionFile, Plans, TYPES};
 use crate::link::geo::GeoPoint;
 use crate::link::outbox::{Dest, LinkId, Outbox};
 use crate::link::vehicle::{Severity, VehicleApi};
@@ -152,8 +152,7 @@ impl MissionProtocol {
         vehicle: &mut dyn VehicleApi,
     ) {
         self.file = file;
-        for (i, items) in plans.into_iter().flatten().enumerate() {
-            let t = [MissionType::Mission, MissionType::Fence, MissionType::Rally][i];
+        for (t, items) in TYPES.into_iter().zip(plans.into_iter().flatten()) {
             if !items.is_empty() {
                 self.commit(t, items, vehicle);
             }
