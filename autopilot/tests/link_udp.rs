@@ -1,5 +1,7 @@
 //! The UDP links on real sockets (127.0.0.1, instance ports 60–69 only): unsolicited
-//! HEARTBEAT to the default remote, a full parameter download, and two peers on one link.
+//! HEARTBEAT to the default remote, a full parameter download, two peers on one link, telemetry
+//! sent after the tick showing its result, and one datagram per message at real time but one
+//! per poll when the vehicle clock runs unpaced.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -164,4 +166,98 @@ fn unsolicited_heartbeat_param_download_and_two_peers() {
     assert_eq!(server.remote_addr(1), Some(addr(14540 + INSTANCE)));
     let tx = server.tx_stats(1).unwrap();
     assert!(tx.datagrams > 0 && tx.errors == 0, "{tx:?}");
+}
+
+/// Instance `i`'s ports with the GCS remote moved to instance i+1's API remote (as [`config`]
+/// does), and the two remotes' sockets.
+fn config_for(i: u16) -> (LinkConfig, UdpSocket, UdpSocket) {
+    let mut cfg = LinkConfig::px4_sitl(i);
+    cfg.gcs = Some(UdpEndpoint {
+        bind: addr(18570 + i),
+        remote: addr(14540 + i + 1),
+    });
+    (cfg, client(14540 + i), client(14540 + i + 1))
+}
+
+/// Frames per datagram waiting on `s`.
+fn frames_per_datagram(s: &UdpSocket) -> Vec<usize> {
+    let mut buf = [0u8; 65_536];
+    let mut out = Vec::new();
+    while let Ok(n) = s.recv(&mut buf) {
+        let mut k = 0;
+        parse_datagram(&buf[..n], |r| k += usize::from(r.is_ok()));
+        out.push(k);
+    }
+    out
+}
+
+#[test]
+fn transmit_after_the_tick_reports_the_vehicle_as_the_tick_left_it() {
+    let (cfg, api_remote, _gcs_remote) = config_for(62);
+    let mut server =
+        GcsServer::new(cfg, ParamStore::new(), ParamPersistence::disabled()).expect("bind");
+    let mut veh = FakeVehicle::new();
+    let mut now = 0;
+    assert!(run(&mut server, &mut veh, &mut now, || !drain(&api_remote)
+        .is_empty()));
+    std::thread::sleep(Duration::from_millis(20));
+    drain(&api_remote);
+    // The vehicle loop: links in, the tick changes the vehicle (here: it arms), reply to the
+    // simulator, links out. The HEARTBEAT that goes out on the change must show it now.
+    now += 4_000;
+    server.receive(now, &mut veh);
+    veh.snap.armed = true;
+    server.transmit(now, &mut veh);
+    std::thread::sleep(Duration::from_millis(20));
+    let armed = drain(&api_remote).into_iter().any(|(_, m)| {
+        matches!(m, MavMessage::HEARTBEAT(h)
+            if h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
+    });
+    assert!(
+        armed,
+        "the change made by the tick went out in the same poll"
+    );
+}
+
+#[test]
+fn one_datagram_per_message_at_real_time_one_per_poll_when_unpaced() {
+    let (cfg, api_remote, _gcs_remote) = config_for(64);
+    let mut server =
+        GcsServer::new(cfg, ParamStore::new(), ParamPersistence::disabled()).expect("bind");
+    let mut veh = FakeVehicle::new();
+    // Real time: 4 ms of vehicle time per 4 ms of wall time, for 0.3 s.
+    let t0 = Instant::now();
+    let mut now = 0u64;
+    while t0.elapsed() < Duration::from_millis(300) {
+        now = t0.elapsed().as_micros() as u64;
+        server.poll(now, &mut veh);
+        std::thread::sleep(Duration::from_millis(4));
+    }
+    let paced = frames_per_datagram(&api_remote);
+    assert!(
+        !paced.is_empty() && paced.iter().all(|&k| k == 1),
+        "{paced:?}"
+    );
+    // Unpaced: 4 ms of vehicle time per poll, polls back to back (hundreds of × real time).
+    let t1 = Instant::now();
+    while t1.elapsed() < Duration::from_millis(150) {
+        now += 4_000;
+        server.poll(now, &mut veh);
+        frames_per_datagram(&api_remote);
+    }
+    let mut unpaced = Vec::new();
+    for _ in 0..250 {
+        now += 4_000;
+        server.poll(now, &mut veh);
+        unpaced.extend(frames_per_datagram(&api_remote));
+    }
+    assert!(
+        unpaced.len() <= 250,
+        "at most one datagram per poll: {}",
+        unpaced.len()
+    );
+    assert!(
+        unpaced.iter().any(|&k| k > 1),
+        "frames share datagrams: {unpaced:?}"
+    );
 }

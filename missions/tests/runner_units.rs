@@ -423,9 +423,14 @@ fn command_line_parses_and_validates() {
             assert_eq!((a.procs.instance, a.procs.seed), (7, Some(3)));
             assert_eq!(a.setpoint_rate, 50.0);
             assert_eq!(a.out, None);
+            // Unpaced, both processes spin before blocking unless told otherwise.
+            assert_eq!(a.procs.spin_us_at(Speed::Max), 50);
+            assert_eq!(a.procs.spin_us_at(Speed::Factor(10.0)), 0);
         }
         other => panic!("{other:?}"),
     }
+    let cli = Cli::try_parse_from(["airball", "fly", "m.toml", "--spin-us", "0"]).unwrap();
+    assert!(matches!(cli.command, CliCommand::Fly(a) if a.procs.spin_us_at(Speed::Max) == 0));
     let cli = Cli::try_parse_from(["airball", "fly", "m.toml"]).unwrap();
     // Unpaced by default: the lockstep gate keeps the vehicle within reach of the stream.
     assert!(
