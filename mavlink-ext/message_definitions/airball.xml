@@ -1,8 +1,11 @@
 <?xml version="1.0"?>
 <!--
   Air-Ball MAVLink dialect: common.xml plus the messages an omnidirectional six-tilting-rotor
-  vehicle needs and common.xml lacks. Message ids 52000-52009 and command ids 52100-52109 are
-  reserved for Air-Ball; a shipped id is never renumbered.
+  vehicle needs and common.xml lacks. Message ids 52002-52009 and command ids 52100-52109 are
+  reserved for Air-Ball: ids that no dialect of pymavlink's all.xml uses (tests/test_dialect.py
+  checks this against the installed pymavlink), so stock tools reading with their default dialect
+  (ardupilotmega) see no BAD_DATA. 52000 and 52001 are csAirLink's AIRLINK_AUTH and
+  AIRLINK_AUTH_RESPONSE: the actuator and controller status moved from there to 52003 and 52004.
 -->
 <mavlink>
   <include>common.xml</include>
@@ -40,7 +43,7 @@
     </enum>
   </enums>
   <messages>
-    <message id="52000" name="AIRBALL_ACTUATOR_STATUS">
+    <message id="52003" name="AIRBALL_ACTUATOR_STATUS">
       <description>Per-rotor actuator state: what the autopilot commands and what it measures (rotors 1-6, DESIGN numbering).</description>
       <field type="uint64_t" name="time_usec" units="us">Timestamp (vehicle clock, sim time in SITL).</field>
       <field type="float[6]" name="thrust_cmd" units="N">Commanded rotor thrust.</field>
@@ -51,7 +54,7 @@
       <field type="float[6]" name="shaft_meas" units="rad">Measured shaft angle.</field>
       <field type="uint8_t" name="failed_mask">Bit i set: rotor i+1 is marked failed.</field>
     </message>
-    <message id="52001" name="AIRBALL_CONTROLLER_STATUS">
+    <message id="52004" name="AIRBALL_CONTROLLER_STATUS">
       <description>Sliding mode controller internals: sliding surfaces, commanded and allocated wrench, saturation.</description>
       <field type="uint64_t" name="time_usec" units="us">Timestamp (vehicle clock).</field>
       <field type="float[3]" name="s_pos" units="m/s">Translational sliding surface s_p = e_v + lambda_p e_p (NED).</field>

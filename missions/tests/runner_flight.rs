@@ -16,6 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use mavlink_ext::MessageData;
 use mavlink_ext::airball::{
     AIRBALL_ACTUATOR_STATUS_DATA, ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
     HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd, MavFrame, MavMessage,
@@ -126,11 +127,11 @@ impl Fake {
             landed_since: None,
             // (message id, interval µs, next due µs): PX4-like defaults until asked.
             intervals: [
-                (0, 1_000_000, 0),    // HEARTBEAT
-                (2, 1_000_000, 0),    // SYSTEM_TIME (sent as ATTITUDE_QUATERNION clock only)
-                (32, 100_000, 0),     // LOCAL_POSITION_NED
-                (31, 100_000, 0),     // ATTITUDE_QUATERNION
-                (52000, u64::MAX, 0), // AIRBALL_ACTUATOR_STATUS: off until asked
+                (0, 1_000_000, 0),                               // HEARTBEAT
+                (2, 1_000_000, 0), // SYSTEM_TIME (sent as ATTITUDE_QUATERNION clock only)
+                (32, 100_000, 0),  // LOCAL_POSITION_NED
+                (31, 100_000, 0),  // ATTITUDE_QUATERNION
+                (AIRBALL_ACTUATOR_STATUS_DATA::ID, u64::MAX, 0), // off until asked
             ],
             log: FakeLog::default(),
         }

@@ -464,7 +464,7 @@ impl GcsCore {
                 Ok(_) => self.ignored(link),
                 Err(_) => self.bad_enum(link),
             },
-            52002 => match f.decode() {
+            super::streams::id::AIRBALL_POSE_SETPOINT => match f.decode() {
                 Ok(MavMessage::AIRBALL_POSE_SETPOINT(m)) => {
                     if !self.for_us(m.target_system, m.target_component) {
                         self.offboard.not_for_us += 1;

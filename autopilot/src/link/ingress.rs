@@ -185,7 +185,8 @@ fn is_write(f: &RxFrame) -> bool {
         // MISSION_CLEAR_ALL, SET_GPS_GLOBAL_ORIGIN, MANUAL_CONTROL, RC_CHANNELS_OVERRIDE,
         // MISSION_ITEM_INT, SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT,
         // SET_HOME_POSITION, SETUP_SIGNING, AIRBALL_POSE_SETPOINT.
-        11 | 23 | 39 | 41 | 44 | 45 | 48 | 69 | 70 | 73 | 82 | 84 | 86 | 243 | 256 | 52002 => true,
+        11 | 23 | 39 | 41 | 44 | 45 | 48 | 69 | 70 | 73 | 82 | 84 | 86 | 243 | 256 => true,
+        super::streams::id::AIRBALL_POSE_SETPOINT => true,
         _ => false,
     }
 }

@@ -4,6 +4,8 @@
 
 /// Message ids the links can produce as streams.
 pub mod id {
+    use mavlink_ext::MessageData;
+
     /// HEARTBEAT.
     pub const HEARTBEAT: u32 = 0;
     /// SYS_STATUS.
@@ -43,9 +45,12 @@ pub mod id {
     /// PROTOCOL_VERSION (on request only).
     pub const PROTOCOL_VERSION: u32 = 300;
     /// AIRBALL_ACTUATOR_STATUS.
-    pub const AIRBALL_ACTUATOR_STATUS: u32 = 52000;
+    pub const AIRBALL_ACTUATOR_STATUS: u32 = mavlink_ext::airball::AIRBALL_ACTUATOR_STATUS_DATA::ID;
     /// AIRBALL_CONTROLLER_STATUS.
-    pub const AIRBALL_CONTROLLER_STATUS: u32 = 52001;
+    pub const AIRBALL_CONTROLLER_STATUS: u32 =
+        mavlink_ext::airball::AIRBALL_CONTROLLER_STATUS_DATA::ID;
+    /// AIRBALL_POSE_SETPOINT (received, not streamed).
+    pub const AIRBALL_POSE_SETPOINT: u32 = mavlink_ext::airball::AIRBALL_POSE_SETPOINT_DATA::ID;
 }
 
 /// The rate profile of a link (PX4 mavlink mode).

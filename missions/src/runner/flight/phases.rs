@@ -2,7 +2,10 @@
 
 use std::time::{Duration, Instant};
 
-use mavlink_ext::airball::{MavCmd, MavResult};
+use mavlink_ext::MessageData;
+use mavlink_ext::airball::{
+    AIRBALL_ACTUATOR_STATUS_DATA, AIRBALL_CONTROLLER_STATUS_DATA, MavCmd, MavResult,
+};
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::{Flight, FlightError, LogWindow, Track};
@@ -12,11 +15,11 @@ use crate::runner::takeoff::takeoff_mission;
 use crate::runner::vehicle::px4;
 
 /// Messages whose rate is set at connect: LOCAL_POSITION_NED (32), ATTITUDE_QUATERNION (31),
-/// AIRBALL_ACTUATOR_STATUS (52000).
+/// AIRBALL_ACTUATOR_STATUS.
 pub const STREAMED: [(u32, &str); 3] = [
     (32, "LOCAL_POSITION_NED"),
     (31, "ATTITUDE_QUATERNION"),
-    (52000, "AIRBALL_ACTUATOR_STATUS"),
+    (AIRBALL_ACTUATOR_STATUS_DATA::ID, "AIRBALL_ACTUATOR_STATUS"),
 ];
 
 /// Streams of PX4's onboard (API link) profile the flight does not read, switched off at connect
@@ -29,7 +32,10 @@ pub const UNUSED_STREAMS: [(u32, &str); 9] = [
     (30, "ATTITUDE"),
     (33, "GLOBAL_POSITION_INT"),
     (105, "HIGHRES_IMU"),
-    (52001, "AIRBALL_CONTROLLER_STATUS"),
+    (
+        AIRBALL_CONTROLLER_STATUS_DATA::ID,
+        "AIRBALL_CONTROLLER_STATUS",
+    ),
     (83, "ATTITUDE_TARGET"),
     (85, "POSITION_TARGET_LOCAL_NED"),
     (36, "SERVO_OUTPUT_RAW"),
