@@ -174,11 +174,7 @@ fn run() -> Result<ExitCode> {
         }
         None => ParamPersistence::disabled(),
     };
-    let home = GeoPoint {
-        lat_deg: store.f64_or("HOME_LAT", 28.0653),
-        lon_deg: store.f64_or("HOME_LON", -80.6236),
-        alt_m: store.f64_or("HOME_ALT", 10.0),
-    };
+    let home = home_from_params(&store);
     let (vcfg, refused) = params_map::vehicle_config(&store);
     for r in refused {
         eprintln!("airball-autopilot: parameter {r} refused by its stage; default kept");
@@ -313,4 +309,26 @@ fn install_signal_handlers(stop: Arc<AtomicBool>) -> Result<()> {
             std::process::exit(0);
         })?;
     Ok(())
+}
+
+/// The local frame's origin from HOME_LAT / HOME_LON / HOME_ALT. The parameters are float32
+/// (about 0.4 m of longitude resolution), the simulator's home is exact: a parameter that still
+/// holds the float32 of its default names the exact default, so that the autopilot's origin is
+/// the simulator's to the millimetre (a waypoint's latitude/longitude is flown where the
+/// simulator says it is).
+fn home_from_params(store: &ParamStore) -> GeoPoint {
+    let exact = GeoPoint::FLORIDA_TECH;
+    let get = |name: &str, default: f64| {
+        let v = store.f64_or(name, default);
+        if v as f32 == default as f32 {
+            default
+        } else {
+            v
+        }
+    };
+    GeoPoint {
+        lat_deg: get("HOME_LAT", exact.lat_deg),
+        lon_deg: get("HOME_LON", exact.lon_deg),
+        alt_m: get("HOME_ALT", exact.alt_m),
+    }
 }

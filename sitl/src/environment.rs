@@ -2,8 +2,9 @@
 //!
 //! - Atmosphere: ICAO/ISA troposphere, p = p0 (1 − L h / T0)^(g0 M / (R L)) with
 //!   L = 0.0065 K/m and exponent 5.25588; T = T0 − L h.
-//! - Geodesy: local flat-earth (tangent plane at home) with WGS-84 meridian and prime-vertical
-//!   radii; errors are millimetres over the few hundred metres a lab flight covers.
+//! - Geodesy: the vehicle contract's local projection ([`vehicle_contract::geo`]: tangent plane
+//!   at home with WGS-84 meridian and prime-vertical radii), the same one the autopilot maps GPS
+//!   fixes and mission items with.
 //! - Ground: the caged sphere (centre = body origin) on the plane z = 0 (NED). Normal force is
 //!   a one-sided spring-damper on the penetration (Hunt–Crossley style clamp at 0, so it never
 //!   pulls), tangential force a stick spring-damper at the contact point limited to Coulomb
@@ -12,6 +13,7 @@
 //!   (fastest root · dt ≤ 2, checked when the simulator is built).
 
 use nalgebra::{Matrix3, Vector2, Vector3};
+use vehicle_contract::geo::{GeoPoint, LocalProjection};
 
 use crate::airframe::{Airframe, EnvironmentConfig};
 
@@ -19,10 +21,6 @@ use crate::airframe::{Airframe, EnvironmentConfig};
 const LAPSE_K_PER_M: f64 = 0.0065;
 /// ISA pressure exponent g0·M/(R·L) [-].
 const ISA_EXPONENT: f64 = 5.25588;
-/// WGS-84 semi-major axis [m].
-const WGS84_A_M: f64 = 6_378_137.0;
-/// WGS-84 first eccentricity squared [-].
-const WGS84_E2: f64 = 6.694_379_990_14e-3;
 
 /// Atmosphere and geodetic projection about home.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,45 +56,29 @@ impl Atmosphere {
     }
 }
 
-/// Flat-earth projection of NED offsets from home to latitude, longitude and altitude.
+/// Projection of NED offsets from home to latitude, longitude and altitude.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GeoProjection {
-    lat0_deg: f64,
-    lon0_deg: f64,
-    alt0_m: f64,
-    deg_per_m_north: f64,
-    deg_per_m_east: f64,
-}
+pub struct GeoProjection(LocalProjection);
 
 impl GeoProjection {
     /// Tangent plane at the configured home.
     pub fn new(env: &EnvironmentConfig) -> Self {
-        let lat = env.home_lat_deg.to_radians();
-        let s2 = lat.sin() * lat.sin();
-        let w = (1.0 - WGS84_E2 * s2).sqrt();
-        let r_prime_vertical = WGS84_A_M / w;
-        let r_meridian = WGS84_A_M * (1.0 - WGS84_E2) / (w * w * w);
-        Self {
-            lat0_deg: env.home_lat_deg,
-            lon0_deg: env.home_lon_deg,
-            alt0_m: env.home_alt_m,
-            deg_per_m_north: (1.0 / r_meridian).to_degrees(),
-            deg_per_m_east: (1.0 / (r_prime_vertical * lat.cos())).to_degrees(),
-        }
+        Self(LocalProjection::new(GeoPoint {
+            lat_deg: env.home_lat_deg,
+            lon_deg: env.home_lon_deg,
+            alt_m: env.home_alt_m,
+        }))
     }
 
     /// (latitude [deg], longitude [deg], altitude [m AMSL]) of the NED point `p_ned` [m].
     pub fn to_geodetic(&self, p_ned: &Vector3<f64>) -> (f64, f64, f64) {
-        (
-            self.lat0_deg + p_ned.x * self.deg_per_m_north,
-            self.lon0_deg + p_ned.y * self.deg_per_m_east,
-            self.alt0_m - p_ned.z,
-        )
+        let g = self.0.to_geodetic(p_ned);
+        (g.lat_deg, g.lon_deg, g.alt_m)
     }
 
     /// Altitude [m AMSL] of a NED down coordinate [m].
     pub fn altitude_m(&self, down_m: f64) -> f64 {
-        self.alt0_m - down_m
+        self.0.origin().alt_m - down_m
     }
 }
 
