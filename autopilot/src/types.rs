@@ -6,8 +6,8 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-/// Number of rotors (and shaft servos).
-pub const ROTORS: usize = 6;
+/// Number of rotors (and shaft servos), the vehicle contract's.
+pub use vehicle_contract::rotors::ROTORS;
 
 /// One IMU sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -190,14 +190,10 @@ pub struct ActuatorOutputs {
 impl ActuatorOutputs {
     /// The 16 HIL_ACTUATOR_CONTROLS channels: all zero when disarmed.
     pub fn to_controls(&self) -> [f32; 16] {
-        let mut c = [0.0f32; 16];
-        if !self.armed {
-            return c;
+        vehicle_contract::channels::ActuatorChannels {
+            throttle: self.throttle,
+            shaft_rad: self.shaft_rad,
         }
-        for i in 0..ROTORS {
-            c[i] = self.throttle[i].clamp(0.0, 1.0) as f32;
-            c[i + ROTORS] = (self.shaft_rad[i] / std::f64::consts::TAU).clamp(-1.0, 1.0) as f32;
-        }
-        c
+        .encode(self.armed)
     }
 }

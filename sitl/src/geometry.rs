@@ -1,54 +1,14 @@
 //! Rotor geometry (DESIGN §2), precomputed once so the physics step only multiplies.
 //!
-//! Rotors as numbered in the thesis (index 0..5 = rotor 1..6): 1 on +x, 2 on −y, 3 on −x,
-//! 4 on +y, 5 on the top arm (−z), 6 on the bottom arm (+z). At shaft angle δ = 0 rotors 1–4
-//! thrust up (−z) and rotors 5–6 thrust forward (+x). Positive δ is right-handed about the
-//! outward arm axis a_i, so the thrust direction is n_i(δ) = cos δ e1_i + sin δ e2_i with
-//! e2_i = a_i × e1_i:
-//!
-//! | rotor | a_i | e1_i | e2_i | s_i |
-//! |---|---|---|---|---|
-//! | 1 | +x | −z | +y | +1 |
-//! | 2 | −y | −z | +x | −1 |
-//! | 3 | −x | −z | −y | +1 |
-//! | 4 | +y | −z | −x | −1 |
-//! | 5 | −z | +x | −y | +1 |
-//! | 6 | +z | +x | +y | −1 |
-//!
-//! Spin convention (the same as `autopilot::model::geometry::SPIN`): s_i = +1 means the
-//! propeller spins right-handed about its thrust direction n_i, so its angular velocity is
-//! +ω_i n_i and its drag reaction torque on the body is −κ f_i n_i; s_i = −1 the opposite.
-//! Opposite rotors 1/3 and 2/4 share a direction and the two pairs are opposed (as on a plus
-//! quadrotor), so the four hover rotors cancel in yaw at δ = 0; rotors 5 and 6 (both thrusting
-//! +x at δ = 0) counter-rotate.
+//! The rotor table (numbering, arm axes a_i, zero-angle directions e1_i, spins s_i) is the
+//! vehicle contract's ([`vehicle_contract::rotors`], where the table and the spin convention are
+//! documented); here it becomes per-rotor vectors: n_i(δ) = cos δ e1_i + sin δ e2_i with
+//! e2_i = a_i × e1_i, hub d·a_i.
 
 use nalgebra::Vector3;
 
-/// Number of rotors.
-pub const ROTORS: usize = 6;
-
-/// Spin directions s_i of rotors 1..6 (see the module docs).
-pub const SPIN: [f64; ROTORS] = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0];
-
-/// Outward arm axes a_i (unit, FRD) of rotors 1..6.
-pub const ARM_AXES_FRD: [[f64; 3]; ROTORS] = [
-    [1.0, 0.0, 0.0],
-    [0.0, -1.0, 0.0],
-    [-1.0, 0.0, 0.0],
-    [0.0, 1.0, 0.0],
-    [0.0, 0.0, -1.0],
-    [0.0, 0.0, 1.0],
-];
-
-/// Zero-angle thrust directions e1_i (unit, FRD) of rotors 1..6.
-pub const ZERO_DIRS_FRD: [[f64; 3]; ROTORS] = [
-    [0.0, 0.0, -1.0],
-    [0.0, 0.0, -1.0],
-    [0.0, 0.0, -1.0],
-    [0.0, 0.0, -1.0],
-    [1.0, 0.0, 0.0],
-    [1.0, 0.0, 0.0],
-];
+/// The rotor table is the vehicle contract's, shared with the autopilot.
+pub use vehicle_contract::rotors::{ARM_AXES_FRD, ROTORS, SPIN, ZERO_DIRS_FRD};
 
 /// Geometry of one rotor, FRD.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -16,22 +16,11 @@ pub struct ActuatorCommand {
 impl ActuatorCommand {
     /// Decode HIL_ACTUATOR_CONTROLS `controls`; non-finite values become 0, values are clamped.
     pub fn from_controls(controls: &[f32; 16]) -> Self {
-        let mut cmd = Self::default();
-        for i in 0..6 {
-            let t = f64::from(controls[i]);
-            cmd.throttle[i] = if t.is_finite() {
-                t.clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let s = f64::from(controls[i + 6]);
-            cmd.shaft_rad[i] = if s.is_finite() {
-                s.clamp(-1.0, 1.0) * std::f64::consts::TAU
-            } else {
-                0.0
-            };
+        let c = vehicle_contract::channels::ActuatorChannels::decode(controls);
+        Self {
+            throttle: c.throttle,
+            shaft_rad: c.shaft_rad,
         }
-        cmd
     }
 }
 

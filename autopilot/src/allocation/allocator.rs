@@ -53,7 +53,7 @@ fn finite_wrench(w: &Wrench) -> bool {
 }
 
 /// The rotor on the opposite arm (same arm axis, same thrust plane): 1↔3, 2↔4, 5↔6 (0-based).
-pub const OPPOSITE: [usize; ROTORS] = [2, 3, 0, 1, 5, 4];
+pub use vehicle_contract::rotors::OPPOSITE;
 
 /// cos of the full- and zero-weight misalignments of `cfg`.
 fn align_cos(cfg: &AllocatorConfig) -> (f64, f64) {

@@ -1,48 +1,15 @@
-//! Rotor geometry (DESIGN §2): arm axes, zero-angle thrust directions and spin directions.
-//!
-//! Rotors as numbered in the thesis (index 0..5 = rotor 1..6): 1 on +x, 2 on −y, 3 on −x,
-//! 4 on +y, 5 on the top arm (−z), 6 on the bottom arm (+z). At δ = 0 rotors 1–4 thrust up
-//! (−z) and rotors 5–6 thrust forward (+x). Positive δ is right-handed about the outward arm
-//! axis a_i, so n_i(δ) = cos δ e1_i + sin δ e2_i with e2_i = a_i × e1_i:
-//!
-//! | rotor | a_i | e1_i | e2_i |
-//! |---|---|---|---|
-//! | 1 | +x | −z | +y |
-//! | 2 | −y | −z | +x |
-//! | 3 | −x | −z | −y |
-//! | 4 | +y | −z | −x |
-//! | 5 | −z | +x | −y |
-//! | 6 | +z | +x | +y |
+//! Rotor geometry (DESIGN §2): arm axes, zero-angle thrust directions and spin directions, from
+//! the vehicle contract's rotor table ([`vehicle_contract::rotors`], where the table and its
+//! conventions are documented), as the vectors the model and the allocation use:
+//! n_i(δ) = cos δ e1_i + sin δ e2_i with e2_i = a_i × e1_i.
 
 use nalgebra::Vector3;
 
 use crate::types::ROTORS;
 
-/// Outward arm axes a_i (unit, FRD) of rotors 1..6.
-pub const ARM_AXES_FRD: [[f64; 3]; ROTORS] = [
-    [1.0, 0.0, 0.0],
-    [0.0, -1.0, 0.0],
-    [-1.0, 0.0, 0.0],
-    [0.0, 1.0, 0.0],
-    [0.0, 0.0, -1.0],
-    [0.0, 0.0, 1.0],
-];
-
-/// Zero-angle thrust directions e1_i (unit, FRD) of rotors 1..6.
-pub const ZERO_DIRS_FRD: [[f64; 3]; ROTORS] = [
-    [0.0, 0.0, -1.0],
-    [0.0, 0.0, -1.0],
-    [0.0, 0.0, -1.0],
-    [0.0, 0.0, -1.0],
-    [1.0, 0.0, 0.0],
-    [1.0, 0.0, 0.0],
-];
-
-/// Spin directions s_i of rotors 1..6: counter-rotating pairs (1,3), (2,4), (5,6).
-///
-/// s_i = +1 means the propeller's reaction (drag) torque on the body is −κ f_i n_i, i.e. the
-/// propeller spins right-handed about its thrust direction n_i; s_i = −1 the opposite.
-pub const SPIN: [f64; ROTORS] = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0];
+/// The rotor table (arm axes, zero-angle directions, spins) is the vehicle contract's, shared
+/// with the simulator.
+pub use vehicle_contract::rotors::{ARM_AXES_FRD, SPIN, ZERO_DIRS_FRD};
 
 /// Arm axis a_i of rotor `i` (0-based; out-of-range indices wrap, so this never panics).
 pub fn arm_axis_frd(i: usize) -> Vector3<f64> {

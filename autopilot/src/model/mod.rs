@@ -13,7 +13,7 @@
 //!
 //! Units are SI; vectors are body FRD.
 
-mod geometry;
+pub mod geometry;
 mod rotor;
 
 pub use geometry::{
