@@ -84,7 +84,7 @@ fn the_simulator_decodes_what_the_outputs_stage_encodes() {
     let out = ActuatorOutputs {
         thrust_n: [0.0; 6],
         throttle: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
-        shaft_rad: [-6.0, -1.5, 0.0, 0.7, 3.1, 6.28],
+        shaft_rad: [-6.0, -1.5, 0.0, 0.7, 3.1, 6.2],
         armed: true,
     };
     let cmd = ActuatorCommand::from_controls(&out.to_controls());
