@@ -16,6 +16,8 @@
 //! setpoints that carry derivatives but jump away from the reference ([`step_shaping`]), as
 //! PX4 runs every position setpoint through its trajectory generator.
 
+pub mod envelope;
+pub mod ff_estimate;
 pub mod land_detector;
 pub mod mission_exec;
 pub mod offboard;
@@ -26,8 +28,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::commander::FlightMode;
 use crate::types::{Estimate, PoseReference};
+use envelope::{Limit, Reported};
+use ff_estimate::FfConfig;
 use mission_exec::MissionExecutor;
-use offboard::OffboardInputs;
+use offboard::{FfEstimators, OffboardInputs};
 use smoother::{Smoother, SmootherConfig};
 use step_shaping::{StepConfig, StepShaper};
 
@@ -48,6 +52,8 @@ pub struct GuidanceConfig {
     pub acceptance_radius_m: f64,
     /// Attitude acceptance for pose items [rad].
     pub acceptance_att_rad: f64,
+    /// Feed-forward estimation for plain offboard streams ([`ff_estimate`], `OFB_FF_EST`).
+    pub ff: FfConfig,
 }
 
 impl Default for GuidanceConfig {
@@ -60,6 +66,7 @@ impl Default for GuidanceConfig {
             takeoff_alt_m: 2.5,
             acceptance_radius_m: 0.1,
             acceptance_att_rad: 2f64.to_radians(),
+            ff: FfConfig::default(),
         }
     }
 }
@@ -75,6 +82,10 @@ pub struct GuidanceStatus {
     pub item_reached: Option<u16>,
     /// The mission item being flown (MISSION_CURRENT).
     pub current_item: u16,
+    /// An envelope limit bound a setpoint for the first time in this mode episode, and what
+    /// asked for it ("Offboard", "Mission", ...): the operator is told once
+    /// ([`envelope::Limit::text`]).
+    pub limited: Option<(Limit, &'static str)>,
 }
 
 /// The setpoints stage.
@@ -90,6 +101,8 @@ pub struct Guidance {
     takeoff_target_z: f64,
     rtl_phase_landing: bool,
     mission: MissionExecutor,
+    ff: FfEstimators,
+    reported: Reported,
 }
 
 impl Guidance {
@@ -106,6 +119,8 @@ impl Guidance {
             takeoff_target_z: 0.0,
             rtl_phase_landing: false,
             mission: MissionExecutor::new(),
+            ff: FfEstimators::default(),
+            reported: Reported::default(),
         }
     }
 
@@ -161,6 +176,8 @@ impl Guidance {
             self.hold_p_ned = r.p_ned;
             self.hold_q_ned_frd = level_with_heading(&r.q_ned_frd);
             self.rtl_phase_landing = false;
+            self.reported.clear();
+            self.smoother.take_velocity_limit();
             if mode == FlightMode::Takeoff {
                 let alt = takeoff_alt_above_home_m.unwrap_or(cfg.takeoff_alt_m);
                 // PX4 ("Already higher than takeoff altitude"): a take-off commanded in the
@@ -171,9 +188,12 @@ impl Guidance {
             if mode == FlightMode::Offboard {
                 offboard::enter(&mut self.hold_p_ned, est);
                 self.steps.reset();
+                self.ff.reset();
             }
         }
         let sm = &cfg.smoother;
+        let mut offboard_limits = [None; 3];
+        let mut land_limit = None;
         match mode {
             FlightMode::Hold
             | FlightMode::Position
@@ -194,7 +214,7 @@ impl Guidance {
                 status.takeoff_done = (est.p_ned.z - self.takeoff_target_z).abs() < 0.15
                     && self.smoother.arrived(&target, 0.05);
             }
-            FlightMode::Land => self.descend(cfg, dt_s),
+            FlightMode::Land => land_limit = self.descend(cfg, dt_s),
             FlightMode::Rtl => {
                 let above_home =
                     Vector3::new(self.home_p_ned.x, self.home_p_ned.y, self.hold_p_ned.z);
@@ -205,17 +225,21 @@ impl Guidance {
                     self.hold_p_ned.x = above_home.x;
                     self.hold_p_ned.y = above_home.y;
                 } else {
-                    self.descend(cfg, dt_s);
+                    land_limit = self.descend(cfg, dt_s);
                 }
             }
             FlightMode::Offboard => {
                 let t = offboard::targets(
                     now_us,
                     offboard,
+                    &sm.envelope,
+                    &cfg.ff,
+                    &mut self.ff,
                     &mut self.hold_p_ned,
                     &mut self.hold_q_ned_frd,
                     dt_s,
                 );
+                offboard_limits = t.limits;
                 // Channel by channel: the smoother toward the held target, or the setpoint's
                 // own trajectory as given, or, when that jumped, shaped (step_shaping).
                 let st = &cfg.steps;
@@ -256,16 +280,26 @@ impl Guidance {
                         self.smoother
                             .update(sm, &p_ned, &q_ned_frd, speed_mps, dt_s);
                     }
-                    mission_exec::Target::Land => self.descend(cfg, dt_s),
+                    mission_exec::Target::Land => land_limit = self.descend(cfg, dt_s),
                 }
             }
         }
+        let [v, a, w] = offboard_limits;
+        let smoothed = self.smoother.take_velocity_limit();
+        status.limited = self
+            .reported
+            .first_new([v, a, w, smoothed, land_limit])
+            .map(|l| (l, source_name(mode)));
         (*self.smoother.reference(), status)
     }
 
-    /// Descend level at the landing speed, the reference stopping a little below the ground so
-    /// the vehicle settles with weight on the ground and the land detector can fire.
-    fn descend(&mut self, cfg: &GuidanceConfig, dt_s: f64) {
+    /// Descend level at the landing speed (within `MPC_Z_VEL_MAX_DN`; the limit is returned
+    /// when it bound it), the reference stopping a little below the ground so the vehicle
+    /// settles with weight on the ground and the land detector can fire.
+    fn descend(&mut self, cfg: &GuidanceConfig, dt_s: f64) -> Option<Limit> {
+        let dn_max = cfg.smoother.envelope.z_vel_max_dn_mps;
+        let limit = (cfg.land_speed_mps > dn_max).then_some(Limit::ZVelDn);
+        let land_speed = cfg.land_speed_mps.min(dn_max);
         let floor_z = self.ground_z_ned + 0.3;
         let before = *self.smoother.reference();
         let q_level = level_with_heading(&before.q_ned_frd);
@@ -277,19 +311,32 @@ impl Guidance {
         // moved z by the v_z set last tick (integrating from after it doubled the rate).
         let mut r = *self.smoother.reference();
         r.v_ned.z = if before.p_ned.z < floor_z {
-            cfg.land_speed_mps
+            land_speed
         } else {
             0.0
         };
         r.a_ned.z = 0.0;
         r.p_ned.z = (before.p_ned.z + r.v_ned.z * dt_s).min(floor_z);
         self.smoother.set(r);
+        limit
     }
 }
 
 impl Default for Guidance {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+/// What asks for the reference in `mode`, for the operator's messages.
+fn source_name(mode: FlightMode) -> &'static str {
+    match mode {
+        FlightMode::Offboard => "Offboard",
+        FlightMode::Mission => "Mission",
+        FlightMode::Takeoff => "Takeoff",
+        FlightMode::Land => "Land",
+        FlightMode::Rtl => "RTL",
+        _ => "Hold",
     }
 }
 

@@ -10,6 +10,8 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use super::envelope::{Envelope, Limit};
+use super::ff_estimate::{AttitudeEstimator, FfConfig, PositionEstimator};
 use crate::types::{Estimate, PoseReference};
 
 /// A setpoint with its receive time on the vehicle clock.
@@ -34,6 +36,9 @@ pub struct PositionTarget {
     pub yaw_rad: Option<f64>,
     /// Heading rate [rad/s].
     pub yaw_rate_radps: Option<f64>,
+    /// The sender's stamp (`time_boot_ms`; None when 0), the time base of the
+    /// feed-forward estimate ([`super::ff_estimate`]).
+    pub stamp_ms: Option<u32>,
 }
 
 /// SET_ATTITUDE_TARGET, decoded.
@@ -45,6 +50,8 @@ pub struct AttitudeTarget {
     pub omega_frd: Option<Vector3<f64>>,
     /// Normalised 3-D thrust in FRD (`thrust_body`), or `[0, 0, −thrust]`.
     pub thrust_body: Option<Vector3<f64>>,
+    /// The sender's stamp (`time_boot_ms`; None when 0).
+    pub stamp_ms: Option<u32>,
 }
 
 /// The latest offboard inputs of each kind.
@@ -95,6 +102,24 @@ pub struct OffboardTargets {
     pub velocity_only: [bool; 3],
     /// Receive time of the setpoint behind `rotation` [µs] (0 without one).
     pub rotation_time_us: u64,
+    /// Envelope limits that bound this tick's setpoint (velocity, acceleration, body rate).
+    pub limits: [Option<Limit>; 3],
+}
+
+/// The feed-forward estimators of the plain streams and what they have seen.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FfEstimators {
+    position: PositionEstimator,
+    attitude: AttitudeEstimator,
+    position_seen_us: Option<u64>,
+    attitude_seen_us: Option<u64>,
+}
+
+impl FfEstimators {
+    /// Forget both streams (entering offboard).
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
 }
 
 /// On entering offboard, hold where the vehicle is until a setpoint says otherwise.
@@ -103,10 +128,16 @@ pub fn enter(hold_p_ned: &mut Vector3<f64>, est: &Estimate) {
 }
 
 /// Combine the fresh inputs into targets. `hold_*` carry the last commanded pose for axes a
-/// setpoint leaves free (and integrate velocity-only axes).
+/// setpoint leaves free (and integrate velocity-only axes). Velocities, accelerations and
+/// rates beyond the envelope are flown at its limits (reported in `limits`); derivatives a
+/// plain stream leaves out are estimated ([`super::ff_estimate`]) when `ff_cfg` enables it.
+#[allow(clippy::too_many_arguments)]
 pub fn targets(
     now_us: u64,
     inputs: &OffboardInputs,
+    env: &Envelope,
+    ff_cfg: &FfConfig,
+    ff: &mut FfEstimators,
     hold_p_ned: &mut Vector3<f64>,
     hold_q_ned_frd: &mut UnitQuaternion<f64>,
     dt_s: f64,
@@ -119,73 +150,140 @@ pub fn targets(
         (Some(_), None) => true,
         _ => false,
     };
+    let mut limits = [None; 3];
     if let (true, Some(p)) = (newest_is_pose, pose) {
         let r = p.value;
+        let (v, lv) = env.clamp_velocity(&r.v_ned);
+        let (a, la) = env.clamp_accel(&r.a_ned);
+        let (w, lw) = env.clamp_rate(&r.omega_frd);
         *hold_p_ned = r.p_ned;
         *hold_q_ned_frd = r.q_ned_frd;
         return OffboardTargets {
             p_ned: r.p_ned,
             q_ned_frd: r.q_ned_frd,
-            translation: Some((r.p_ned, r.v_ned, r.a_ned)),
-            rotation: Some((r.q_ned_frd, r.omega_frd, r.omega_dot_frd)),
+            translation: Some((r.p_ned, v, a)),
+            rotation: Some((r.q_ned_frd, w, r.omega_dot_frd)),
             translation_time_us: p.time_us,
             rotation_time_us: p.time_us,
             velocity_only: [false; 3],
+            limits: [lv, la, lw],
         };
     }
     let mut translation = None;
-    let translation_time_us = pos.map_or(0, |s| s.time_us);
+    let mut translation_time_us = pos.map_or(0, |s| s.time_us);
     let mut velocity_only = [false; 3];
     if let Some(s) = pos {
         let t = s.value;
+        // The velocity (feed-forward or velocity-only) and acceleration within the envelope.
+        let given = |a: [Option<f64>; 3]| Vector3::from_fn(|i, _| a[i].unwrap_or(0.0));
+        let (v_in, lv) = env.clamp_velocity(&given(t.v_ned));
+        let (mut a_ff, la) = env.clamp_accel(&given(t.a_ned));
+        limits[0] = lv;
+        limits[1] = la;
         let mut v_ff = Vector3::zeros();
-        let mut a_ff = Vector3::zeros();
         let mut all_with_velocity = true;
         for i in 0..3 {
             match (t.p_ned[i], t.v_ned[i]) {
                 (Some(p), v) => {
                     hold_p_ned[i] = p;
-                    v_ff[i] = v.unwrap_or(0.0);
+                    v_ff[i] = if v.is_some() { v_in[i] } else { 0.0 };
                     all_with_velocity &= v.is_some();
                 }
-                (None, Some(v)) => {
+                (None, Some(_)) => {
                     // Velocity-only axis: the position reference integrates it.
-                    hold_p_ned[i] += v * dt_s;
-                    v_ff[i] = v;
+                    hold_p_ned[i] += v_in[i] * dt_s;
+                    v_ff[i] = v_in[i];
                 }
                 (None, None) => all_with_velocity = false,
             }
-            a_ff[i] = t.a_ned[i].unwrap_or(0.0);
         }
         for (i, only) in velocity_only.iter_mut().enumerate() {
             *only = t.p_ned[i].is_none() && t.v_ned[i].is_some();
         }
         let any_velocity_only = velocity_only.iter().any(|&b| b);
-        if all_with_velocity || any_velocity_only {
+        // Axes with a position and nothing else: the stream's own derivatives, estimated.
+        let plain = |i: usize| t.p_ned[i].is_some() && t.v_ned[i].is_none() && t.a_ned[i].is_none();
+        let any_plain = (0..3).any(plain);
+        let mut estimated = None;
+        if ff_cfg.enabled && any_plain {
+            let p_sample = Vector3::from_fn(|i, _| t.p_ned[i].unwrap_or(0.0));
+            if ff.position_seen_us != Some(s.time_us) {
+                ff.position_seen_us = Some(s.time_us);
+                ff.position.push(ff_cfg, s.time_us, t.stamp_ms, p_sample);
+            }
+            estimated = ff.position.estimate(ff_cfg, now_us);
+        } else {
+            ff.position.reset();
+            ff.position_seen_us = None;
+        }
+        if let Some((p_e, v_e, a_e)) = estimated {
+            let (v_e, lv) = env.clamp_velocity(&v_e);
+            let (a_e, la) = env.clamp_accel(&a_e);
+            limits[0] = limits[0].or(lv);
+            limits[1] = limits[1].or(la);
+            let mut p_now = *hold_p_ned;
+            for i in (0..3).filter(|&i| plain(i)) {
+                p_now[i] = p_e[i];
+                v_ff[i] = v_e[i];
+                a_ff[i] = a_e[i];
+            }
+            // Carried to the present already: judged and flown at this tick's time.
+            translation = Some((p_now, v_ff, a_ff));
+            translation_time_us = now_us;
+        } else if all_with_velocity || any_velocity_only {
             translation = Some((*hold_p_ned, v_ff, a_ff));
         }
         if let Some(yaw) = t.yaw_rad {
             *hold_q_ned_frd = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
         } else if let Some(rate) = t.yaw_rate_radps {
+            let (w, lw) = env.clamp_rate(&Vector3::new(0.0, 0.0, rate));
+            limits[2] = lw;
             *hold_q_ned_frd =
-                UnitQuaternion::from_euler_angles(0.0, 0.0, rate * dt_s) * *hold_q_ned_frd;
+                UnitQuaternion::from_euler_angles(0.0, 0.0, w.z * dt_s) * *hold_q_ned_frd;
         }
+    } else {
+        ff.position.reset();
+        ff.position_seen_us = None;
     }
     let mut rotation = None;
-    let rotation_time_us = att.map_or(0, |s| s.time_us);
+    let mut rotation_time_us = att.map_or(0, |s| s.time_us);
+    let mut plain_attitude = false;
     if let Some(s) = att {
+        let clamp = |w: Vector3<f64>, limits: &mut [Option<Limit>; 3]| {
+            let (w, l) = env.clamp_rate(&w);
+            limits[2] = limits[2].or(l);
+            w
+        };
         match (s.value.q_ned_frd, s.value.omega_frd) {
             (Some(q), Some(w)) => {
                 *hold_q_ned_frd = q;
-                rotation = Some((q, w, Vector3::zeros()));
+                rotation = Some((q, clamp(w, &mut limits), Vector3::zeros()));
             }
-            (Some(q), None) => *hold_q_ned_frd = q,
+            (Some(q), None) => {
+                *hold_q_ned_frd = q;
+                if ff_cfg.enabled {
+                    plain_attitude = true;
+                    if ff.attitude_seen_us != Some(s.time_us) {
+                        ff.attitude_seen_us = Some(s.time_us);
+                        ff.attitude.push(ff_cfg, s.time_us, s.value.stamp_ms, q);
+                    }
+                    if let Some((q_now, w, w_dot)) = ff.attitude.estimate(ff_cfg, now_us) {
+                        rotation = Some((q_now, clamp(w, &mut limits), w_dot));
+                        rotation_time_us = now_us;
+                    }
+                }
+            }
             (None, Some(w)) => {
+                let w = clamp(w, &mut limits);
                 *hold_q_ned_frd *= UnitQuaternion::from_scaled_axis(w * dt_s);
                 rotation = Some((*hold_q_ned_frd, w, Vector3::zeros()));
             }
             (None, None) => {}
         }
+    }
+    if !plain_attitude {
+        ff.attitude.reset();
+        ff.attitude_seen_us = None;
     }
     OffboardTargets {
         p_ned: *hold_p_ned,
@@ -195,5 +293,6 @@ pub fn targets(
         translation_time_us,
         rotation_time_us,
         velocity_only,
+        limits,
     }
 }

@@ -9,6 +9,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use super::envelope::{Envelope, Limit};
 use crate::types::PoseReference;
 
 /// Limits of the reference shaper.
@@ -26,6 +27,9 @@ pub struct SmootherConfig {
     pub max_ang_accel_radps2: f64,
     /// Gain from rotation error to rate command [1/s].
     pub att_gain_per_s: f64,
+    /// The flight envelope (`MPC_*_VEL_MAX`, `MPC_ACC_*`, `MC_*RATE_MAX`), which bounds the
+    /// commands above whatever speed a mode asks for ([`super::envelope`]).
+    pub envelope: Envelope,
 }
 
 impl Default for SmootherConfig {
@@ -37,6 +41,7 @@ impl Default for SmootherConfig {
             max_rate_radps: 1.5,
             max_ang_accel_radps2: 3.0,
             att_gain_per_s: 2.0,
+            envelope: Envelope::default(),
         }
     }
 }
@@ -45,6 +50,8 @@ impl Default for SmootherConfig {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Smoother {
     reference: PoseReference,
+    /// The envelope limit that bound the last translation's velocity command, if any.
+    velocity_limit: Option<Limit>,
 }
 
 impl Smoother {
@@ -52,12 +59,19 @@ impl Smoother {
     pub fn new(p_ned: Vector3<f64>, q_ned_frd: UnitQuaternion<f64>) -> Self {
         Self {
             reference: PoseReference::hold(p_ned, q_ned_frd),
+            velocity_limit: None,
         }
     }
 
     /// Restart at a pose, at rest (mode change with a jump in the source).
     pub fn reset(&mut self, p_ned: Vector3<f64>, q_ned_frd: UnitQuaternion<f64>) {
         self.reference = PoseReference::hold(p_ned, q_ned_frd);
+    }
+
+    /// The envelope limit that bound a velocity command since the last call (the target
+    /// asked for more than the envelope allows).
+    pub fn take_velocity_limit(&mut self) -> Option<Limit> {
+        self.velocity_limit.take()
     }
 
     /// The current shaped reference.
@@ -121,7 +135,12 @@ impl Smoother {
         // Velocity command from the position error, limited, then acceleration toward it.
         let wn = cfg.omega_n_radps;
         let v_cmd = target_v_ned + clamp_norm((target_p_ned - r.p_ned) * (wn / 2.0), vmax);
+        // The envelope bounds both whatever the mode's speed: the velocity command (a convex
+        // set, so the reference approaching it stays inside) and the acceleration.
+        let (v_cmd, limit) = cfg.envelope.clamp_velocity(&v_cmd);
+        self.velocity_limit = self.velocity_limit.or(limit);
         let a = clamp_norm((v_cmd - r.v_ned) * (2.0 * wn), cfg.max_accel_mps2);
+        let (a, _) = cfg.envelope.clamp_accel(&a);
         r.p_ned += r.v_ned * dt_s + a * (0.5 * dt_s * dt_s);
         r.v_ned += a * dt_s;
         r.a_ned = a;
@@ -141,6 +160,7 @@ impl Smoother {
         let e_frd = q_err.scaled_axis();
         let w_cmd = q_err.transform_vector(target_omega_frd)
             + clamp_norm(e_frd * cfg.att_gain_per_s, cfg.max_rate_radps);
+        let (w_cmd, _) = cfg.envelope.clamp_rate(&w_cmd);
         let dw = clamp_norm(w_cmd - r.omega_frd, cfg.max_ang_accel_radps2 * dt_s);
         let w_new = r.omega_frd + dw;
         r.omega_dot_frd = dw / dt_s.max(1e-9);

@@ -51,6 +51,9 @@ pub struct TrajectorySetpoint {
     pub yaw_rate_rad_s: Option<f64>,
     /// Frame the message used.
     pub frame: SetpointFrame,
+    /// The sender's `time_boot_ms` (None when 0): the time base guidance estimates missing
+    /// derivatives on (`guidance::ff_estimate`).
+    pub time_boot_ms: Option<u32>,
 }
 
 /// An attitude/rate/thrust setpoint (SET_ATTITUDE_TARGET). For Air-Ball, an attitude received
@@ -64,6 +67,8 @@ pub struct AttitudeSetpoint {
     pub body_rate_frd: Axes,
     /// Normalised thrust vector in [−1, 1]³, FRD.
     pub thrust_frd: Option<Vector3<f64>>,
+    /// The sender's `time_boot_ms` (None when 0).
+    pub time_boot_ms: Option<u32>,
 }
 
 impl AttitudeSetpoint {
@@ -186,6 +191,8 @@ impl Default for SetpointLimits {
 /// (which makes the dialect refuse the whole message) can still be answered.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PositionTargetMsg {
+    /// time_boot_ms of the sender [ms].
+    pub time_boot_ms: u32,
     /// Target system.
     pub target_system: u8,
     /// Target component.
@@ -212,6 +219,7 @@ impl PositionTargetMsg {
         let r = Reader(&f.payload);
         let v = |o: usize| [r.f32(o), r.f32(o + 4), r.f32(o + 8)];
         Self {
+            time_boot_ms: r.u32(0),
             pos: v(4),
             vel: v(16),
             acc: v(28),
@@ -370,6 +378,7 @@ pub fn trajectory_from_msg(
         yaw_rad,
         yaw_rate_rad_s,
         frame,
+        time_boot_ms: (m.time_boot_ms != 0).then_some(m.time_boot_ms),
     })
 }
 
@@ -410,6 +419,7 @@ pub fn attitude_from_msg(
         q_ned_frd,
         body_rate_frd,
         thrust_frd,
+        time_boot_ms: (m.time_boot_ms != 0).then_some(m.time_boot_ms),
     })
 }
 

@@ -105,6 +105,14 @@ pub const BASE_PARAMS: &[ParamDef] = &[
     f("MPC_LAND_SPEED", 0.7, 0.1, 3.0, "m/s", "Landing descent rate"),
     f("MPC_TKO_SPEED", 1.5, 0.5, 5.0, "m/s", "Take-off climb rate"),
     f("MPC_ACC_HOR_MAX", 5.0, 2.0, 15.0, "m/s^2", "Maximum horizontal acceleration of generated trajectories"),
+    f("MPC_ACC_UP_MAX", 4.0, 2.0, 15.0, "m/s^2", "Maximum upward acceleration of generated trajectories and offboard feed-forward"),
+    f("MPC_ACC_DOWN_MAX", 3.0, 2.0, 15.0, "m/s^2", "Maximum downward acceleration of generated trajectories and offboard feed-forward"),
+    // --- Body-rate limits of every reference (PX4 mc_att_control names; Air-Ball defaults
+    // 360 deg/s: flips are body-rate manoeuvres of this 6-DOF vehicle, PX4 uses 220/220/200).
+    f("MC_ROLLRATE_MAX", 360.0, 0.0, 1800.0, "deg/s", "Maximum roll rate of references and offboard setpoints"),
+    f("MC_PITCHRATE_MAX", 360.0, 0.0, 1800.0, "deg/s", "Maximum pitch rate of references and offboard setpoints"),
+    f("MC_YAWRATE_MAX", 360.0, 0.0, 1800.0, "deg/s", "Maximum yaw rate of references and offboard setpoints"),
+    i("OFB_FF_EST", 1.0, 0.0, 1.0, "", "1: estimate velocity/acceleration and body rates of offboard streams that leave them out, from their time_boot_ms stamps, as feed-forward"),
     f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "deg/s", "Maximum heading rate of generated trajectories"),
     // --- Control allocation: rotor failure (the stage tunables SMC_*, CA_*, EKF_* follow
     // the fixed table, generated from the stages' own tables; see `params()`).

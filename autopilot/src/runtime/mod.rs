@@ -107,6 +107,11 @@ impl Runtime {
         self.was_armed = armed;
         let thrust_n: f64 = out.thrust_n.iter().sum();
         self.battery_consumed_mah += snapshot::battery_current_a(thrust_n) * dt_h * 1000.0;
+        // A setpoint beyond the envelope, flown at the limit: said once per mode episode.
+        if let Some((limit, source)) = self.vehicle.status().guidance.limited {
+            let env = self.vehicle.config().guidance.smoother.envelope;
+            self.say(Severity::Warning, limit.text(source, &env));
+        }
         if let Some(seq) = self.vehicle.status().guidance.item_reached {
             self.reached_count += 1;
             self.last_reached = Some(seq);
@@ -280,6 +285,7 @@ impl VehicleApi for Runtime {
                     a_ned: t.accel_ned,
                     yaw_rad: t.yaw_rad,
                     yaw_rate_radps: t.yaw_rate_rad_s,
+                    stamp_ms: t.time_boot_ms,
                 },
             ),
             OffboardSetpoint::Attitude(a) => {
@@ -296,6 +302,7 @@ impl VehicleApi for Runtime {
                         q_ned_frd: a.q_ned_frd,
                         omega_frd: omega,
                         thrust_body: a.thrust_frd,
+                        stamp_ms: a.time_boot_ms,
                     },
                 );
             }

@@ -57,6 +57,22 @@ pub fn vehicle_config(store: &ParamStore) -> (VehicleConfig, Vec<&'static str>) 
     g.acceptance_radius_m = store.f64_or("NAV_ACC_RAD", g.acceptance_radius_m);
     g.smoother.max_speed_mps = store.f64_or("MPC_XY_CRUISE", g.smoother.max_speed_mps);
     g.smoother.max_accel_mps2 = store.f64_or("MPC_ACC_HOR_MAX", g.smoother.max_accel_mps2);
+    // The envelope every reference obeys (guidance::envelope).
+    let e = &mut g.smoother.envelope;
+    e.xy_vel_max_mps = store.f64_or("MPC_XY_VEL_MAX", e.xy_vel_max_mps);
+    e.z_vel_max_up_mps = store.f64_or("MPC_Z_VEL_MAX_UP", e.z_vel_max_up_mps);
+    e.z_vel_max_dn_mps = store.f64_or("MPC_Z_VEL_MAX_DN", e.z_vel_max_dn_mps);
+    e.acc_hor_max_mps2 = store.f64_or("MPC_ACC_HOR_MAX", e.acc_hor_max_mps2);
+    e.acc_up_max_mps2 = store.f64_or("MPC_ACC_UP_MAX", e.acc_up_max_mps2);
+    e.acc_down_max_mps2 = store.f64_or("MPC_ACC_DOWN_MAX", e.acc_down_max_mps2);
+    for (i, name) in ["MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX"]
+        .into_iter()
+        .enumerate()
+    {
+        let deg = store.f64_or(name, e.rate_max_frd_radps[i].to_degrees());
+        e.rate_max_frd_radps[i] = deg.to_radians();
+    }
+    g.ff.enabled = store.get_i32("OFB_FF_EST").map_or(g.ff.enabled, |v| v != 0);
     // Actuator failure detection (PX4 FD_ACT_* names; health::actuator_fd). The registry
     // bounds the values; the timeout is stored in ms, the tolerance in degrees.
     let d = &mut cfg.health.detector;
