@@ -102,38 +102,41 @@ impl Limit {
         }
     }
 
-    /// What is limited, for the operator.
+    /// What is limited, for the operator (short: STATUSTEXT holds 50 characters).
     pub fn quantity(self) -> &'static str {
         match self {
-            Self::XyVel | Self::ZVelUp | Self::ZVelDn => "velocity",
-            Self::AccHor | Self::AccUp | Self::AccDown => "acceleration",
-            Self::RollRate | Self::PitchRate | Self::YawRate => "body rate",
+            Self::XyVel | Self::ZVelUp | Self::ZVelDn => "vel",
+            Self::AccHor | Self::AccUp | Self::AccDown => "acc",
+            Self::RollRate | Self::PitchRate | Self::YawRate => "rate",
         }
     }
 
-    /// The limit's value in operator units (m/s, m/s², deg/s) and the unit.
-    pub fn value(self, env: &Envelope) -> (f64, &'static str) {
+    /// The limit's value in operator units (m/s, m/s², deg/s), formatted with its unit.
+    pub fn value(self, env: &Envelope) -> String {
+        let deg = |r: f64| format!("{:.0} deg/s", r.to_degrees());
         match self {
-            Self::XyVel => (env.xy_vel_max_mps, "m/s"),
-            Self::ZVelUp => (env.z_vel_max_up_mps, "m/s"),
-            Self::ZVelDn => (env.z_vel_max_dn_mps, "m/s"),
-            Self::AccHor => (env.acc_hor_max_mps2, "m/s^2"),
-            Self::AccUp => (env.acc_up_max_mps2, "m/s^2"),
-            Self::AccDown => (env.acc_down_max_mps2, "m/s^2"),
-            Self::RollRate => (env.rate_max_frd_radps.x.to_degrees(), "deg/s"),
-            Self::PitchRate => (env.rate_max_frd_radps.y.to_degrees(), "deg/s"),
-            Self::YawRate => (env.rate_max_frd_radps.z.to_degrees(), "deg/s"),
+            Self::XyVel => format!("{:.1} m/s", env.xy_vel_max_mps),
+            Self::ZVelUp => format!("{:.1} m/s", env.z_vel_max_up_mps),
+            Self::ZVelDn => format!("{:.1} m/s", env.z_vel_max_dn_mps),
+            Self::AccHor => format!("{:.1} m/s2", env.acc_hor_max_mps2),
+            Self::AccUp => format!("{:.1} m/s2", env.acc_up_max_mps2),
+            Self::AccDown => format!("{:.1} m/s2", env.acc_down_max_mps2),
+            Self::RollRate => deg(env.rate_max_frd_radps.x),
+            Self::PitchRate => deg(env.rate_max_frd_radps.y),
+            Self::YawRate => deg(env.rate_max_frd_radps.z),
         }
     }
 
-    /// Operator text, e.g. "Offboard velocity limited to 3.0 m/s (MPC_Z_VEL_MAX_UP)".
+    /// Operator text, e.g. "Offboard vel limited to 3.0 m/s (MPC_Z_VEL_MAX_UP)", within
+    /// STATUSTEXT's 50 characters (a shorter form when the long one does not fit).
     pub fn text(self, source: &str, env: &Envelope) -> String {
-        let (v, unit) = self.value(env);
-        format!(
-            "{source} {} limited to {v:.1} {unit} ({})",
-            self.quantity(),
-            self.param()
-        )
+        let (q, v, p) = (self.quantity(), self.value(env), self.param());
+        let long = format!("{source} {q} limited to {v} ({p})");
+        if long.len() <= 50 {
+            long
+        } else {
+            format!("{source} {q} limited {v} {p}")
+        }
     }
 }
 
@@ -264,8 +267,16 @@ mod tests {
         assert_eq!(env.clamp_velocity(&inside), (inside, None));
         assert_eq!(
             Limit::ZVelUp.text("Offboard", &env),
-            "Offboard velocity limited to 3.0 m/s (MPC_Z_VEL_MAX_UP)"
+            "Offboard vel limited to 3.0 m/s (MPC_Z_VEL_MAX_UP)"
         );
+        // Every text fits a STATUSTEXT at the registry's extreme values.
+        let mut wide = env;
+        wide.acc_down_max_mps2 = 15.0;
+        wide.rate_max_frd_radps = Vector3::repeat(1800f64.to_radians());
+        for l in [Limit::AccDown, Limit::PitchRate, Limit::XyVel] {
+            let t = l.text("Offboard", &wide);
+            assert!(t.len() <= 50 && t.contains(l.param()), "{t}");
+        }
     }
 
     #[test]
