@@ -192,6 +192,7 @@ fn a_raw_10_m_position_target_with_zero_velocity_is_flown_and_held() {
         a_ned: [None; 3],
         yaw_rad: Some(0.0),
         yaw_rate_radps: None,
+        stamp_ms: None,
     };
     let f = hold(&mut rig, target, UnitQuaternion::identity(), 18.0, |rig| {
         let now = rig.now_us();
