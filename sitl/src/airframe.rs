@@ -10,6 +10,8 @@
 mod sensor_config;
 mod validate;
 
+pub use validate::HOVER_THRUST_MARGIN;
+
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -377,9 +379,16 @@ impl Airframe {
         toml::to_string_pretty(self)
     }
 
-    /// Check every value; `Err((dotted field, message))` for the first bad one.
+    /// Check every value; `Err((dotted field, message))` for the first bad one. Time
+    /// constants are checked against the step of `physics.rate_hz`.
     pub fn validate(&self) -> Result<(), (String, String)> {
-        validate::airframe(self)
+        self.validate_at(self.physics.rate_hz)
+    }
+
+    /// [`Airframe::validate`] for a physics step of `1 / physics_rate_hz` (the simulator's
+    /// `--rate`, which may differ from the file's default).
+    pub fn validate_at(&self, physics_rate_hz: f64) -> Result<(), (String, String)> {
+        validate::airframe(self, physics_rate_hz)
     }
 
     /// In-code defaults of every section with the two-point linear thrust table.

@@ -1,8 +1,13 @@
 //! `airball-sitl`: the Air-Ball physics process, serving the PX4 simulator MAVLink API in
 //! lockstep on TCP 4560+instance and streaming ground truth on UDP 19410+instance.
 //!
-//! Exit codes: 0 after SIGINT/SIGTERM (a second signal exits at once), 2 for bad arguments,
-//! 1 for runtime errors (airframe file, sockets).
+//! Exit codes: 0 after SIGINT/SIGTERM (a second signal exits at once), 2 for bad arguments
+//! (every number outside its range, `sitl::server::limits`, named with the range), 1 for
+//! runtime errors (airframe file, sockets), 3 when the physics state stopped being finite.
+//!
+//! Every socket binds `--bind` (127.0.0.1 by default): the TCP listener, the ground-truth UDP
+//! socket and the gate socket. MAV_CMD_INJECT_FAILURE on the ground-truth socket is obeyed
+//! only with `--allow-failure-injection` and only from loopback (`sitl::truth`).
 
 use std::net::{IpAddr, SocketAddr, ToSocketAddrs};
 use std::path::PathBuf;
@@ -13,10 +18,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Context as _;
 use clap::Parser;
 use sitl::airframe::Airframe;
+use sitl::server::limits;
 use sitl::server::lockstep::Speed;
 use sitl::server::{SIM_BASE_PORT, Server, ServerConfig};
 use sitl::sim::Simulator;
-use sitl::truth::{TRUTH_BASE_PORT, TruthConfig};
+use sitl::truth::{TRUTH_BASE_PORT, TruthConfig, local_for};
 
 /// Command line as typed.
 #[derive(Debug, Parser)]
@@ -36,26 +42,40 @@ struct Args {
     /// Seed of the sensor noise (same seed, same flight).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Physics rate [Hz]: an integer multiple of --lockstep-rate, a whole number of µs per step.
-    #[arg(long, value_name = "HZ", default_value_t = 1000.0)]
+    /// Physics rate [Hz], 50..=100000: an integer multiple of --lockstep-rate, a whole
+    /// number of µs per step.
+    #[arg(long, value_name = "HZ", default_value_t = 1000.0,
+          value_parser = limits::PHYSICS_RATE_HZ.parser())]
     rate: f64,
-    /// Exchange (control) rate [Hz]: one HIL_SENSOR per HIL_ACTUATOR_CONTROLS.
-    #[arg(long, value_name = "HZ", default_value_t = 250.0)]
+    /// Exchange (control) rate [Hz], 10..=10000: one HIL_SENSOR per HIL_ACTUATOR_CONTROLS.
+    #[arg(long, value_name = "HZ", default_value_t = 250.0,
+          value_parser = limits::LOCKSTEP_RATE_HZ.parser())]
     lockstep_rate: f64,
-    /// Sim time pace: X × wall time (X > 0), or `max` for unpaced.
+    /// Sim time pace: X × wall time (0.001..=10000), or `max` for unpaced.
     #[arg(long, value_name = "X|max", default_value = "1", value_parser = parse_speed)]
     speed_factor: Speed,
-    /// Address to listen on (the port is 4560+instance).
+    /// Address every socket binds: the TCP listener (port 4560+instance), the ground-truth
+    /// and gate UDP sockets (ephemeral ports). Anything but loopback exposes the simulator.
     #[arg(long, value_name = "ADDR", default_value = "127.0.0.1")]
     bind: IpAddr,
-    /// Ground-truth destination, or `off` [default: 127.0.0.1:19410+instance].
+    /// Ground-truth destination, or `off` [default: 127.0.0.1:19410+instance]; must be
+    /// reachable from --bind.
     #[arg(long, value_name = "HOST:PORT|off")]
     truth_addr: Option<String>,
-    /// Ground-truth rate [Hz of sim time].
-    #[arg(long, value_name = "HZ", default_value_t = 50.0)]
+    /// Ground-truth rate [Hz of sim time], 0.1..=10000.
+    #[arg(long, value_name = "HZ", default_value_t = 50.0,
+          value_parser = limits::TRUTH_RATE_HZ.parser())]
     truth_rate: f64,
-    /// Spin this long [µs] waiting for the autopilot before blocking (0: always block).
-    #[arg(long, value_name = "US", default_value_t = 0)]
+    /// Obey MAV_CMD_INJECT_FAILURE (COMMAND_LONG 420) arriving on the ground-truth socket from
+    /// loopback (for tests). Without it each is answered COMMAND_ACK DENIED and counted; the
+    /// autopilot's own path (relayed on the simulator link after its SYS_FAILURE_EN gate) is
+    /// unaffected.
+    #[arg(long)]
+    allow_failure_injection: bool,
+    /// Spin this long [µs], 0..=1000000, waiting for the autopilot before blocking (0: always
+    /// block).
+    #[arg(long, value_name = "US", default_value_t = 0,
+          value_parser = clap::value_parser!(u64).range(0..=limits::SPIN_US_MAX))]
     spin_us: u64,
     /// A ground station in the lockstep: HIL_SENSOR waits until the station at this UDP
     /// address allows its sim time (`sitl::server::gate`; `airball fly` uses it).
@@ -66,7 +86,7 @@ struct Args {
     quiet: bool,
     /// Shut down (as on SIGINT) when process PID, our parent, dies: a runner killed with
     /// SIGKILL then leaves no simulator behind holding its ports.
-    #[arg(long, value_name = "PID")]
+    #[arg(long, value_name = "PID", value_parser = clap::value_parser!(i32).range(1..))]
     parent_pid: Option<i32>,
 }
 
@@ -85,9 +105,10 @@ fn parse_speed(s: &str) -> Result<Speed, String> {
         return Ok(Speed::Max);
     }
     match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(Speed::Factor(x)),
+        Ok(x) if limits::SPEED_FACTOR.contains(x) => Ok(Speed::Factor(x)),
         _ => Err(format!(
-            "`{s}` is neither a positive finite number nor `max`"
+            "`{s}` is neither a number within {} nor `max`",
+            limits::SPEED_FACTOR
         )),
     }
 }
@@ -95,13 +116,22 @@ fn parse_speed(s: &str) -> Result<Speed, String> {
 /// `HOST:PORT` (an IP or a resolvable name) of option `flag` to one socket address.
 fn resolve(flag: &str, a: &str, expected: &str) -> Result<SocketAddr, UsageError> {
     let bad = || UsageError(format!("{flag} `{a}`: expected {expected}"));
-    if let Ok(addr) = a.parse() {
-        return Ok(addr);
-    }
-    a.to_socket_addrs()
-        .map_err(|_| bad())?
-        .next()
-        .ok_or_else(bad)
+    let addr = match a.parse() {
+        Ok(addr) => addr,
+        Err(_) => a
+            .to_socket_addrs()
+            .map_err(|_| bad())?
+            .next()
+            .ok_or_else(bad)?,
+    };
+    Ok(addr)
+}
+
+/// `dest` of option `flag` must be reachable from a socket bound to `bind`.
+fn reachable(flag: &str, bind: IpAddr, dest: SocketAddr) -> Result<SocketAddr, UsageError> {
+    local_for(bind, dest)
+        .map(|_| dest)
+        .map_err(|m| UsageError(format!("{flag} {m}")))
 }
 
 /// Usage error: reported like clap's, exit code 2.
@@ -110,18 +140,8 @@ struct UsageError(String);
 
 impl Args {
     fn validate(self) -> Result<Config, UsageError> {
-        let positive = |name: &str, x: f64| {
-            if x.is_finite() && x > 0.0 {
-                Ok(x)
-            } else {
-                Err(UsageError(format!(
-                    "--{name} {x}: must be a positive number"
-                )))
-            }
-        };
-        let rate = positive("rate", self.rate)?;
-        let lockstep = positive("lockstep-rate", self.lockstep_rate)?;
-        let truth_rate = positive("truth-rate", self.truth_rate)?;
+        // Ranges were checked by clap (limits); what is left are the relations.
+        let (rate, lockstep, truth_rate) = (self.rate, self.lockstep_rate, self.truth_rate);
         let dt_us = 1e6 / rate;
         if (dt_us - dt_us.round()).abs() > 1e-9 * dt_us.max(1.0) || dt_us.round() < 1.0 {
             return Err(UsageError(format!(
@@ -141,19 +161,29 @@ impl Args {
         server.spin_us = self.spin_us;
         server.quiet = self.quiet;
         server.gate = match self.gate.as_deref() {
-            Some(a) => Some(resolve("--gate", a, "HOST:PORT")?),
+            Some(a) => Some(reachable(
+                "--gate",
+                self.bind,
+                resolve("--gate", a, "HOST:PORT")?,
+            )?),
             None => None,
         };
-        server.truth = match self.truth_addr.as_deref() {
+        let truth_dest = match self.truth_addr.as_deref() {
             Some("off") => None,
-            Some(a) => Some(TruthConfig {
-                addr: resolve("--truth-addr", a, "HOST:PORT or `off`")?,
+            Some(a) => Some(resolve("--truth-addr", a, "HOST:PORT or `off`")?),
+            None => Some(SocketAddr::from((
+                [127, 0, 0, 1],
+                TRUTH_BASE_PORT + self.instance,
+            ))),
+        };
+        server.truth = match truth_dest {
+            Some(addr) => Some(TruthConfig {
+                addr: reachable("--truth-addr", self.bind, addr)?,
                 rate_hz: truth_rate,
+                bind_ip: self.bind,
+                allow_failure_injection: self.allow_failure_injection,
             }),
-            None => Some(TruthConfig {
-                addr: ([127, 0, 0, 1], TRUTH_BASE_PORT + self.instance).into(),
-                rate_hz: truth_rate,
-            }),
+            None => None,
         };
         Ok(Config {
             instance: self.instance,
@@ -249,10 +279,18 @@ fn run() -> anyhow::Result<ExitCode> {
     if let Some(pid) = args_parent_pid {
         exit_with_parent(pid)?;
     }
-    let truth = cfg
-        .server
-        .truth
-        .map_or("off".to_string(), |t| format!("udp://{}", t.addr));
+    let truth = match (cfg.server.truth, server.truth_local_addr()) {
+        (Some(t), Some(local)) => format!(
+            "udp://{} from udp://{local}{}",
+            t.addr,
+            if t.allow_failure_injection {
+                ", failure injection allowed from loopback"
+            } else {
+                ""
+            }
+        ),
+        _ => "off".to_string(),
+    };
     println!(
         "airball-sitl: instance {} listening on tcp://{}, truth {truth} \
          (physics {} Hz, lockstep {} Hz, speed factor {}, seed {})",
@@ -268,7 +306,11 @@ fn run() -> anyhow::Result<ExitCode> {
     let summary = server.run(&shutdown);
     println!("airball-sitl: summary: {summary}");
     std::io::stdout().flush()?;
-    Ok(ExitCode::SUCCESS)
+    Ok(if summary.diverged_at_s.is_some() {
+        ExitCode::from(3)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn main() -> ExitCode {

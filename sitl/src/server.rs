@@ -36,6 +36,7 @@
 pub mod codec;
 pub mod gate;
 pub mod ingress;
+pub mod limits;
 pub mod lockstep;
 pub mod messages;
 mod session;
@@ -87,7 +88,8 @@ pub struct ServerConfig {
     /// Suppress log lines on stderr.
     pub quiet: bool,
     /// A ground station in the lockstep ([`gate`]): HIL_SENSOR waits for its sim-time
-    /// allowance; `None` (default) runs without one, as any PX4 simulator.
+    /// allowance; `None` (default) runs without one, as any PX4 simulator. Its socket binds
+    /// `bind`'s address.
     pub gate: Option<SocketAddr>,
 }
 
@@ -100,10 +102,9 @@ impl ServerConfig {
             lockstep_rate_hz: 250.0,
             speed: Speed::Factor(1.0),
             spin_us: 0,
-            truth: Some(TruthConfig {
-                addr: (lo, crate::truth::TRUTH_BASE_PORT + instance).into(),
-                rate_hz: crate::truth::DEFAULT_TRUTH_RATE_HZ,
-            }),
+            truth: Some(TruthConfig::loopback(
+                (lo, crate::truth::TRUTH_BASE_PORT + instance).into(),
+            )),
             command_timeout_us: 200_000,
             stall_log_ms: 1000,
             utc_at_zero_us: None,
@@ -116,10 +117,13 @@ impl ServerConfig {
 /// Why the server could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum ServerError {
+    /// A setting outside its range ([`limits`]).
+    #[error("{0}")]
+    Range(bounds::OutOfRange),
     /// The lockstep rate does not divide the physics rate into whole substeps.
     #[error(
-        "lockstep rate {lockstep_hz} Hz must be positive and divide the physics rate \
-         ({physics_dt_us} µs per step) into a whole number of steps"
+        "lockstep rate {lockstep_hz} Hz must be within 10..=10000 Hz and divide the physics \
+         rate ({physics_dt_us} µs per step) into a whole number of steps"
     )]
     Rates {
         /// Requested exchange rate [Hz].
@@ -165,6 +169,11 @@ pub struct Summary {
     pub link: LinkStats,
     /// Ground-truth datagrams sent.
     pub truth_sent: u64,
+    /// MAV_CMD_INJECT_FAILUREs on the truth socket answered DENIED (no
+    /// `--allow-failure-injection`, or a sender off loopback).
+    pub injections_denied: u64,
+    /// Sim time [s] at which the physics state stopped being finite; the run ended there.
+    pub diverged_at_s: Option<f64>,
     /// Lockstep round trips, wall time from a frame written to the autopilot's reply read (the
     /// autopilot's turn: wake-up, control tick, telemetry, reply).
     pub reply_wait: LatencyHistogram,
@@ -223,6 +232,12 @@ impl fmt::Display for Summary {
                 ", autopilot turn p50/p90/p99/max {}, simulator turn {}",
                 self.reply_wait, self.sim_turn
             )?;
+        }
+        if self.injections_denied > 0 {
+            write!(f, ", failure injections denied {}", self.injections_denied)?;
+        }
+        if let Some(t) = self.diverged_at_s {
+            write!(f, ", physics diverged at sim time {t:.3} s")?;
         }
         if let Some(g) = &self.gate {
             write!(
@@ -289,6 +304,15 @@ struct Counters {
     clients: u64,
 }
 
+/// What the simulator says when its state stops being finite (a STATUSTEXT chunk is 50 bytes:
+/// the essentials first).
+fn divergence_text(t_us: u64) -> String {
+    format!(
+        "physics state non-finite at {:.3} s: check the airframe",
+        t_us as f64 * 1e-6
+    )
+}
+
 /// Freewheel frames are dropped while this much output is still unsent (the client does not
 /// read); lockstep frames never are.
 const MAX_PENDING_OUT: usize = 64 * 1024;
@@ -301,8 +325,20 @@ impl Server {
             lockstep_hz: cfg.lockstep_rate_hz,
             physics_dt_us: dt_us,
         };
-        if !(cfg.lockstep_rate_hz.is_finite() && cfg.lockstep_rate_hz > 0.0) || dt_us == 0 {
+        if !limits::LOCKSTEP_RATE_HZ.contains(cfg.lockstep_rate_hz) || dt_us == 0 {
             return Err(rates_err);
+        }
+        if let Speed::Factor(x) = cfg.speed {
+            limits::SPEED_FACTOR
+                .check("speed factor", x)
+                .map_err(ServerError::Range)?;
+        }
+        if cfg.spin_us > limits::SPIN_US_MAX {
+            return Err(ServerError::Range(bounds::OutOfRange {
+                name: "spin [µs]".into(),
+                value: cfg.spin_us.to_string(),
+                range: bounds::Range::closed(0.0, limits::SPIN_US_MAX as f64),
+            }));
         }
         let period = 1e6 / cfg.lockstep_rate_hz;
         let substeps = (period / dt_us as f64).round();
@@ -330,16 +366,17 @@ impl Server {
                 .duration_since(UNIX_EPOCH)
                 .map_or(0, |d| d.as_micros() as u64)
         });
-        let gate = match cfg.gate {
-            Some(addr) => Some(
-                SimGate::connect(addr).map_err(|source| ServerError::Socket {
-                    what: "gate UDP socket for",
-                    addr,
-                    source,
-                })?,
-            ),
-            None => None,
-        };
+        let gate =
+            match cfg.gate {
+                Some(addr) => Some(SimGate::connect_from(cfg.bind.ip(), addr).map_err(
+                    |source| ServerError::Socket {
+                        what: "gate UDP socket for",
+                        addr,
+                        source,
+                    },
+                )?),
+                None => None,
+            };
         let freewheel_speed = match cfg.speed {
             Speed::Max => Speed::Factor(1.0),
             s => s,
@@ -372,6 +409,11 @@ impl Server {
         self.listener.local_addr()
     }
 
+    /// The ground-truth socket's own address (bind address, ephemeral port), when enabled.
+    pub fn truth_local_addr(&self) -> Option<SocketAddr> {
+        self.truth.as_ref().and_then(|t| t.local_addr().ok())
+    }
+
     /// Exchange period [µs of sim time].
     pub fn period_us(&self) -> u64 {
         self.period_us
@@ -387,6 +429,10 @@ impl Server {
         let wall0 = Instant::now();
         let sim0 = self.sim.time_us();
         while !shutdown.load(Ordering::Relaxed) {
+            if let Some(t_us) = self.sim.non_finite_at_us() {
+                self.report_divergence(t_us);
+                break;
+            }
             match self.listener.accept() {
                 Ok((stream, peer)) => {
                     self.counters.clients += 1;
@@ -427,9 +473,25 @@ impl Server {
             clients: c.clients,
             link: self.parser.stats(),
             truth_sent: self.truth.as_ref().map_or(0, TruthStream::sent),
+            injections_denied: self
+                .truth
+                .as_ref()
+                .map_or(0, TruthStream::denied_injections),
+            diverged_at_s: self.sim.non_finite_at_us().map(|t| t as f64 * 1e-6),
             reply_wait: self.timing.reply_wait,
             sim_turn: self.timing.sim_turn,
             gate: self.gate.as_ref().map(SimGate::stats),
+        }
+    }
+
+    /// Say that the physics diverged: on stderr (even when quiet: the run ends on it) and as a
+    /// STATUSTEXT to the ground-truth listener. The TCP link got its STATUSTEXT in
+    /// [`Self::advance`]'s caller.
+    fn report_divergence(&mut self, t_us: u64) {
+        let text = divergence_text(t_us);
+        eprintln!("airball-sitl: error: {text}; stopping");
+        if let Some(truth) = &mut self.truth {
+            truth.send_message(&messages::statustext_critical(&text));
         }
     }
 
@@ -465,6 +527,11 @@ impl Server {
             truth.send(&self.sim.truth());
             // Fault injection from tests on the truth socket (crate::faults).
             truth.poll_commands(&mut self.sim);
+            if let Some((from, why)) = truth.take_denial() {
+                self.log(format_args!(
+                    "MAV_CMD_INJECT_FAILURE from {from} denied: {why}"
+                ));
+            }
         }
     }
 

@@ -220,6 +220,8 @@ pub struct Simulator {
     geo: GeoProjection,
     /// Injected faults ([`crate::faults`]); rotor failures are mirrored in the plant.
     faults: Faults,
+    /// Sim time of the first step that left the body state non-finite (NaN or ±∞), latched.
+    non_finite_at_us: Option<u64>,
 }
 
 impl Simulator {
@@ -230,7 +232,7 @@ impl Simulator {
             return Err(SimError::PhysicsRate(physics_rate_hz));
         }
         airframe
-            .validate()
+            .validate_at(physics_rate_hz)
             .map_err(|(field, message)| SimError::Airframe { field, message })?;
         let dt_us = ((1e6 / physics_rate_hz).round() as u64).max(1);
         let dt_s = dt_us as f64 * 1e-6;
@@ -257,6 +259,7 @@ impl Simulator {
             plant,
             airframe,
             faults: Faults::none(),
+            non_finite_at_us: None,
         })
     }
 
@@ -264,6 +267,7 @@ impl Simulator {
     /// at rest on the ground, zero command, fresh sensor noise streams, no fault.
     pub fn reset(&mut self) {
         self.time_us = 0;
+        self.non_finite_at_us = None;
         self.faults = Faults::none();
         self.cmd = ActuatorCommand::default();
         self.cmd_rpm = [0.0; ROTORS];
@@ -385,11 +389,27 @@ impl Simulator {
             self.plant.step(&self.cmd_rpm, &self.cmd.shaft_rad);
         }
         self.time_us += self.dt_us;
+        // One finiteness test per step: NaN or ±∞ in any component survives the sum (an
+        // overflow of finite parts to ∞ is flagged too, and is just as meaningless). A state
+        // that diverged (e.g. inertia 1e-9 kg·m²) must stop the session, not stream NaN.
+        let k = &self.plant.state.kin;
+        let q = k.q_ned_frd.coords;
+        if self.non_finite_at_us.is_none()
+            && !(k.p_ned.sum() + k.v_ned.sum() + k.omega_frd.sum() + q.sum()).is_finite()
+        {
+            self.non_finite_at_us = Some(self.time_us);
+        }
         let out = &self.plant.last;
         self.sensors
             .accumulate(&out.specific_force_frd, &out.omega_frd);
         self.sensors
             .measure_mocap(self.time_us, &self.plant.state.kin);
+    }
+
+    /// Sim time [µs] of the first step after which the body state (position, velocity,
+    /// attitude, rate) was not finite; `None` while it is. Latched until [`Simulator::reset`].
+    pub fn non_finite_at_us(&self) -> Option<u64> {
+        self.non_finite_at_us
     }
 
     /// Run `n` physics steps.

@@ -7,16 +7,23 @@
 //! 200, from an unconnected socket: nobody has to listen, and send errors (ECONNREFUSED from a
 //! closed port) are counted and otherwise ignored.
 //!
+//! The socket is bound to the simulator's `--bind` address (127.0.0.1 by default, like every
+//! other socket of the process), on an ephemeral port.
+//!
 //! The same socket takes commands back, so that a test listening for ground truth can inject
 //! faults by replying to the datagrams' source (pymavlink's `udpin` does that by itself):
 //! COMMAND_LONG `MAV_CMD_INJECT_FAILURE` (420) is applied to the simulator ([`crate::faults`])
-//! and answered with COMMAND_ACK to the sender; any other command is answered
-//! MAV_RESULT_UNSUPPORTED. Commands are read whenever a ground-truth sample goes out (50 Hz of
-//! sim time by default, also while no autopilot is connected), so they take effect within one
-//! truth period.
+//! and answered with COMMAND_ACK to the sender — but only when the simulator was started with
+//! `--allow-failure-injection` ([`TruthConfig::allow_failure_injection`]) and the sender is on
+//! loopback; otherwise it is answered MAV_RESULT_DENIED and counted
+//! ([`TruthStream::denied_injections`]). A fault switched on from the network would take a
+//! rotor off a flying vehicle behind the autopilot's back (its own path, relayed on the HIL
+//! link, is gated by SYS_FAILURE_EN). Any other command is answered MAV_RESULT_UNSUPPORTED.
+//! Commands are read whenever a ground-truth sample goes out (50 Hz of sim time by default,
+//! also while no autopilot is connected), so they take effect within one truth period.
 
 use std::io;
-use std::net::{Ipv4Addr, Ipv6Addr, SocketAddr, UdpSocket};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, UdpSocket};
 
 use mavlink_ext::airball::{MavCmd, MavMessage, MavResult};
 
@@ -39,6 +46,66 @@ pub struct TruthConfig {
     pub addr: SocketAddr,
     /// Rate [Hz of sim time] (default 50).
     pub rate_hz: f64,
+    /// Local address the socket binds (the simulator's `--bind`, default 127.0.0.1).
+    pub bind_ip: IpAddr,
+    /// Obey MAV_CMD_INJECT_FAILURE from loopback senders (`--allow-failure-injection`, for
+    /// tests); `false` (default) answers every one MAV_RESULT_DENIED.
+    pub allow_failure_injection: bool,
+}
+
+impl TruthConfig {
+    /// Loopback defaults: bound to 127.0.0.1, sending to `addr` at the default rate, failure
+    /// injection off.
+    pub fn loopback(addr: SocketAddr) -> Self {
+        Self {
+            addr,
+            rate_hz: DEFAULT_TRUTH_RATE_HZ,
+            bind_ip: Ipv4Addr::LOCALHOST.into(),
+            allow_failure_injection: false,
+        }
+    }
+}
+
+/// The local address (ephemeral port) a socket bound to `bind_ip` uses to reach `dest`, or why
+/// it cannot: the address families differ, or `bind_ip` is loopback and `dest` is not (the
+/// kernel would refuse every send).
+pub fn local_for(bind_ip: IpAddr, dest: SocketAddr) -> Result<SocketAddr, String> {
+    if bind_ip.is_ipv4() != dest.is_ipv4() {
+        return Err(format!(
+            "{dest} is not the address family of the bind address {bind_ip}"
+        ));
+    }
+    if bind_ip.is_loopback() && !is_loopback(dest.ip()) {
+        return Err(format!(
+            "{dest} is not reachable from the bind address {bind_ip} (loopback): \
+             pass --bind with an address of the interface that reaches it"
+        ));
+    }
+    if dest.port() == 0 {
+        return Err(format!("{dest}: port 0 is no destination"));
+    }
+    Ok(SocketAddr::new(bind_ip, 0))
+}
+
+/// Why MAV_CMD_INJECT_FAILURE from `from` is refused on the truth socket, if it is.
+pub fn injection_denial(allowed: bool, from: IpAddr) -> Option<&'static str> {
+    if !allowed {
+        Some("the simulator was not started with --allow-failure-injection")
+    } else if !is_loopback(from) {
+        Some("the sender is not on loopback")
+    } else {
+        None
+    }
+}
+
+/// Loopback, including IPv4-mapped IPv6 loopback (`::ffff:127.0.0.1`).
+pub fn is_loopback(ip: IpAddr) -> bool {
+    match ip {
+        IpAddr::V4(v4) => v4.is_loopback(),
+        IpAddr::V6(v6) => {
+            v6.is_loopback() || v6.to_ipv4_mapped().is_some_and(|v4| v4.is_loopback())
+        }
+    }
 }
 
 /// Sends ground truth at a fixed rate of sim time.
@@ -51,22 +118,21 @@ pub struct TruthStream {
     sent: u64,
     send_errors: u64,
     commands: u64,
+    allow_failure_injection: bool,
+    denied_injections: u64,
+    /// Sender and reason of the latest denied injection, until [`TruthStream::take_denial`].
+    last_denial: Option<(SocketAddr, &'static str)>,
 }
 
 impl TruthStream {
-    /// Bind an ephemeral local socket of the destination's address family. The first sample is
-    /// due at sim time 0 (i.e. at the first frame).
+    /// Bind an ephemeral port on `config.bind_ip` ([`local_for`]). The first sample is due at
+    /// sim time 0 (i.e. at the first frame).
     pub fn new(config: &TruthConfig) -> io::Result<Self> {
-        if !(config.rate_hz.is_finite() && config.rate_hz > 0.0) {
-            return Err(io::Error::new(
-                io::ErrorKind::InvalidInput,
-                format!("truth rate {} Hz must be positive", config.rate_hz),
-            ));
-        }
-        let local: SocketAddr = match config.addr {
-            SocketAddr::V4(_) => (Ipv4Addr::UNSPECIFIED, 0).into(),
-            SocketAddr::V6(_) => (Ipv6Addr::UNSPECIFIED, 0).into(),
-        };
+        let invalid = |m: String| io::Error::new(io::ErrorKind::InvalidInput, m);
+        crate::server::limits::TRUTH_RATE_HZ
+            .check("truth rate [Hz]", config.rate_hz)
+            .map_err(|e| invalid(e.to_string()))?;
+        let local = local_for(config.bind_ip, config.addr).map_err(invalid)?;
         let socket = UdpSocket::bind(local)?;
         // Never let a full socket buffer stall the physics.
         socket.set_nonblocking(true)?;
@@ -80,7 +146,26 @@ impl TruthStream {
             sent: 0,
             send_errors: 0,
             commands: 0,
+            allow_failure_injection: config.allow_failure_injection,
+            denied_injections: 0,
+            last_denial: None,
         })
+    }
+
+    /// The socket's own address (the bind address and its ephemeral port).
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// MAV_CMD_INJECT_FAILUREs answered MAV_RESULT_DENIED (injection not allowed, or a sender
+    /// off loopback).
+    pub fn denied_injections(&self) -> u64 {
+        self.denied_injections
+    }
+
+    /// The sender and reason of the latest denied injection, once (for the log).
+    pub fn take_denial(&mut self) -> Option<(SocketAddr, &'static str)> {
+        self.last_denial.take()
     }
 
     /// Destination address.
@@ -106,6 +191,16 @@ impl TruthStream {
                 // ECONNREFUSED (nobody listening), EAGAIN (buffer full): drop, keep going.
                 Err(_) => self.send_errors += 1,
             }
+        }
+    }
+
+    /// Send one message (e.g. a STATUSTEXT) to the ground-truth destination.
+    pub fn send_message(&mut self, msg: &MavMessage) {
+        self.writer.out.clear();
+        self.writer.push(msg);
+        match self.socket.send_to(&self.writer.out, self.addr) {
+            Ok(_) => self.sent += 1,
+            Err(_) => self.send_errors += 1,
         }
     }
 
@@ -142,7 +237,14 @@ impl TruthStream {
                     continue;
                 };
                 let result = if c.command == MavCmd::MAV_CMD_INJECT_FAILURE {
-                    sim.inject_failure(c.param1, c.param2, c.param3)
+                    match injection_denial(self.allow_failure_injection, from.ip()) {
+                        None => sim.inject_failure(c.param1, c.param2, c.param3),
+                        Some(why) => {
+                            self.denied_injections += 1;
+                            self.last_denial = Some((from, why));
+                            MavResult::MAV_RESULT_DENIED
+                        }
+                    }
                 } else {
                     MavResult::MAV_RESULT_UNSUPPORTED
                 };
@@ -176,11 +278,7 @@ mod tests {
     fn sends_both_messages_and_ignores_a_closed_port() {
         let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
         rx.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
-        let mut t = TruthStream::new(&TruthConfig {
-            addr: rx.local_addr().unwrap(),
-            rate_hz: 50.0,
-        })
-        .unwrap();
+        let mut t = TruthStream::new(&TruthConfig::loopback(rx.local_addr().unwrap())).unwrap();
         let truth = TruthState {
             time_us: 20_000,
             p_ned: Vector3::new(0.25, -0.5, -1.5),
@@ -220,8 +318,8 @@ mod tests {
         let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
         rx.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
         let mut t = TruthStream::new(&TruthConfig {
-            addr: rx.local_addr().unwrap(),
-            rate_hz: 50.0,
+            allow_failure_injection: true,
+            ..TruthConfig::loopback(rx.local_addr().unwrap())
         })
         .unwrap();
         let mut sim = Simulator::new(Airframe::default(), 1, 1000.0).unwrap();
@@ -286,5 +384,73 @@ mod tests {
             ]
         );
         assert_eq!(t.commands(), 2);
+    }
+
+    #[test]
+    fn injection_is_denied_unless_allowed_and_from_loopback() {
+        use crate::airframe::Airframe;
+        use mavlink_ext::airball::COMMAND_LONG_DATA;
+        let lan: IpAddr = [192, 168, 1, 20].into();
+        let lo: IpAddr = Ipv4Addr::LOCALHOST.into();
+        let mapped: IpAddr = "::ffff:127.0.0.1".parse().unwrap();
+        assert!(injection_denial(false, lo).is_some());
+        assert!(injection_denial(true, lan).is_some());
+        assert_eq!(injection_denial(true, lo), None);
+        assert_eq!(injection_denial(true, mapped), None);
+        // Through the socket, without the flag: DENIED, counted, nothing applied.
+        let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
+        rx.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        let mut t = TruthStream::new(&TruthConfig::loopback(rx.local_addr().unwrap())).unwrap();
+        assert_eq!(
+            t.local_addr().unwrap().ip(),
+            lo,
+            "bound to the bind address"
+        );
+        let mut sim = Simulator::new(Airframe::default(), 1, 1000.0).unwrap();
+        let mut w = FrameWriter::new(255, 190);
+        w.push(&MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_INJECT_FAILURE,
+            param1: 101.0,
+            param2: 1.0,
+            param3: 3.0,
+            ..Default::default()
+        }));
+        rx.send_to(&w.out, t.local_addr().unwrap()).unwrap();
+        let mut handled = 0;
+        for _ in 0..100 {
+            handled += t.poll_commands(&mut sim);
+            if handled >= 1 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(handled, 1);
+        assert!(!sim.faults().rotor_off[2]);
+        assert_eq!(t.denied_injections(), 1);
+        assert!(
+            t.take_denial()
+                .is_some_and(|(_, why)| why.contains("--allow-failure-injection"))
+        );
+        let mut buf = [0u8; 512];
+        let n = rx.recv(&mut buf).unwrap();
+        let mut p = FrameParser::new();
+        p.push(&buf[..n]);
+        assert!(matches!(
+            p.next_frame().map(|f| f.msg),
+            Some(MavMessage::COMMAND_ACK(a)) if a.result == MavResult::MAV_RESULT_DENIED
+        ));
+    }
+
+    #[test]
+    fn the_local_address_must_reach_the_destination() {
+        let lo: IpAddr = Ipv4Addr::LOCALHOST.into();
+        let any: IpAddr = Ipv4Addr::UNSPECIFIED.into();
+        let lan: SocketAddr = "192.168.1.20:19410".parse().unwrap();
+        let lo_dest: SocketAddr = "127.0.0.1:19410".parse().unwrap();
+        assert_eq!(local_for(lo, lo_dest), Ok("127.0.0.1:0".parse().unwrap()));
+        assert!(local_for(lo, lan).unwrap_err().contains("not reachable"));
+        assert_eq!(local_for(any, lan), Ok("0.0.0.0:0".parse().unwrap()));
+        assert!(local_for(lo, "[::1]:19410".parse().unwrap()).is_err());
+        assert!(local_for(lo, "127.0.0.1:0".parse().unwrap()).is_err());
     }
 }

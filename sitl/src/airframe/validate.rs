@@ -1,8 +1,28 @@
 //! Physical validity checks of a parsed airframe; each failure names its dotted field.
+//!
+//! Beyond finite and positive, the airframe must make physical sense, because a nonsense one
+//! does not fail loudly: an all-zero thrust table arms and sits in Takeoff forever, a tiny
+//! inertia turns the state into NaN (issue 16). So: the four rotors that can lift at level
+//! attitude (the ±x and ±y arms; the ±z rotors thrust horizontally) must carry the weight with
+//! [`HOVER_THRUST_MARGIN`]; the inertia tensor must be positive definite, its principal
+//! moments must satisfy the triangle inequality (J1 + J2 ≥ J3 for every ordering, true of
+//! every rigid body) and each must at least hold the four motors off that axis as point
+//! masses on their arms; every time constant must be longer than the physics step (a first-
+//! order lag faster than the step is not integrated, it jumps).
 
 use nalgebra::Matrix3;
 
-use super::Airframe;
+use super::{Airframe, ThrustModel};
+use crate::rotor::ThrustCurve;
+
+/// Thrust the lifting rotors must have beyond the weight at level attitude (×): the controller
+/// needs headroom to correct attitude and position while hovering (PX4 tunes for a hover
+/// throttle near 0.5; 1.5 leaves a third of the thrust for control).
+pub const HOVER_THRUST_MARGIN: f64 = 1.5;
+/// Rotors that can thrust along the vertical at level attitude (±x and ±y arms).
+const LIFTING_ROTORS: f64 = 4.0;
+/// Relative slack of the inertia triangle inequality (a thin plate meets it with equality).
+const TRIANGLE_SLACK: f64 = 1e-9;
 
 /// Result of one check: `Err((field, message))`.
 type Check = Result<(), (String, String)>;
@@ -44,11 +64,12 @@ fn finite3(field: &str, v: &[f64; 3]) -> Check {
     Ok(())
 }
 
-/// Validate the whole airframe.
-pub(super) fn airframe(a: &Airframe) -> Check {
+/// Validate the whole airframe for a physics step of `1 / physics_rate_hz`.
+pub(super) fn airframe(a: &Airframe, physics_rate_hz: f64) -> Check {
     body(a)?;
     rotors(a)?;
     table(a)?;
+    hover(a)?;
     let s = &a.servos;
     positive("servos.time_constant_s", s.time_constant_s)?;
     positive("servos.max_rate_deg_s", s.max_rate_deg_s)?;
@@ -70,7 +91,53 @@ pub(super) fn airframe(a: &Airframe) -> Check {
     )?;
     environment(a)?;
     positive("physics.rate_hz", a.physics.rate_hz)?;
+    time_constants(a, physics_rate_hz)?;
     sensors(a)
+}
+
+/// Weight carried by the lifting rotors at full thrust, with the margin.
+fn hover(a: &Airframe) -> Check {
+    let curve = ThrustCurve::new(&a.rotors, &a.thrust_table);
+    let per_rotor_n = curve.thrust_n(a.rotors.max_rpm);
+    let weight_n = a.body.mass_kg * a.environment.gravity_m_s2;
+    let needed_n = HOVER_THRUST_MARGIN * weight_n;
+    if LIFTING_ROTORS * per_rotor_n < needed_n {
+        let field = match a.rotors.thrust_model {
+            ThrustModel::Table => "thrust_table.force_g",
+            ThrustModel::Quadratic => "rotors.quadratic_a_n_per_rpm2",
+        };
+        return bad(
+            field,
+            format!(
+                "gives {per_rotor_n:.3} N per rotor at max_rpm (also capped by rotors.max_thrust_n): \
+                 the four lifting rotors make {:.3} N, hover needs {needed_n:.3} N \
+                 ({HOVER_THRUST_MARGIN} × the weight {weight_n:.3} N of body.mass_kg)",
+                LIFTING_ROTORS * per_rotor_n
+            ),
+        );
+    }
+    Ok(())
+}
+
+/// Every first-order lag longer than the physics step.
+fn time_constants(a: &Airframe, physics_rate_hz: f64) -> Check {
+    let dt_s = 1.0 / physics_rate_hz;
+    for (field, tau) in [
+        ("rotors.time_constant_up_s", a.rotors.time_constant_up_s),
+        ("rotors.time_constant_down_s", a.rotors.time_constant_down_s),
+        ("servos.time_constant_s", a.servos.time_constant_s),
+    ] {
+        if tau <= dt_s {
+            return bad(
+                field,
+                format!(
+                    "= {tau} s must be longer than the physics step {dt_s} s \
+                     ({physics_rate_hz} Hz)"
+                ),
+            );
+        }
+    }
+    Ok(())
 }
 
 fn body(a: &Airframe) -> Check {
@@ -87,6 +154,32 @@ fn body(a: &Airframe) -> Check {
         return bad(
             "body.inertia_products_kg_m2",
             "make the inertia tensor not positive definite",
+        );
+    }
+    let mut p: Vec<f64> = j.symmetric_eigenvalues().iter().copied().collect();
+    p.sort_by(f64::total_cmp);
+    if p[0] + p[1] < p[2] * (1.0 - TRIANGLE_SLACK) {
+        return bad(
+            "body.inertia_diag_kg_m2",
+            format!(
+                "principal moments {:.6}, {:.6}, {:.6} kg·m² violate the triangle inequality \
+                 (J1 + J2 ≥ J3 for every rigid body)",
+                p[0], p[1], p[2]
+            ),
+        );
+    }
+    // The four motors off each axis, as point masses on their arms, are part of the body.
+    let r = &a.rotors;
+    let motors_min = LIFTING_ROTORS * r.motor_mass_kg * r.arm_length_m * r.arm_length_m;
+    if p[0] < motors_min * (1.0 - TRIANGLE_SLACK) {
+        return bad(
+            "body.inertia_diag_kg_m2",
+            format!(
+                "smallest principal moment {:.6} kg·m² is less than the four motors alone \
+                 give about any axis (4 × rotors.motor_mass_kg × rotors.arm_length_m² = \
+                 {motors_min:.6} kg·m²)",
+                p[0]
+            ),
         );
     }
     positive("body.cage_radius_m", b.cage_radius_m)?;

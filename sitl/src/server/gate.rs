@@ -114,11 +114,19 @@ impl SimGate {
     /// Bind an ephemeral port on the station's address family, connect it to `station` (so only
     /// the station's datagrams are read) and say hello with a STATUS. The gate starts open.
     pub fn connect(station: SocketAddr) -> io::Result<Self> {
-        let local: SocketAddr = if station.is_ipv4() {
-            (std::net::Ipv4Addr::LOCALHOST, 0).into()
+        let lo: std::net::IpAddr = if station.is_ipv4() {
+            std::net::Ipv4Addr::LOCALHOST.into()
         } else {
-            (std::net::Ipv6Addr::LOCALHOST, 0).into()
+            std::net::Ipv6Addr::LOCALHOST.into()
         };
+        Self::connect_from(lo, station)
+    }
+
+    /// [`SimGate::connect`] from an ephemeral port on `bind_ip` (the simulator's `--bind`);
+    /// refused when `bind_ip` cannot reach `station` ([`crate::truth::local_for`]).
+    pub fn connect_from(bind_ip: std::net::IpAddr, station: SocketAddr) -> io::Result<Self> {
+        let local = crate::truth::local_for(bind_ip, station)
+            .map_err(|m| io::Error::new(io::ErrorKind::InvalidInput, m))?;
         let socket = UdpSocket::bind(local)?;
         socket.connect(station)?;
         socket.set_nonblocking(true)?;

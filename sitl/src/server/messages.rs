@@ -264,6 +264,20 @@ pub fn heartbeat() -> MavMessage {
     })
 }
 
+/// STATUSTEXT of severity CRITICAL, `text` cut to the 50 bytes of one chunk.
+pub fn statustext_critical(text: &str) -> MavMessage {
+    let mut data = [0u8; 50];
+    let bytes = text.as_bytes();
+    let n = bytes.len().min(data.len());
+    data[..n].copy_from_slice(&bytes[..n]);
+    MavMessage::STATUSTEXT(mavlink_ext::airball::STATUSTEXT_DATA {
+        severity: mavlink_ext::airball::MavSeverity::MAV_SEVERITY_CRITICAL,
+        text: data.into(),
+        id: 0,
+        chunk_seq: 0,
+    })
+}
+
 /// COMMAND_ACK for `command` from the given requester.
 pub fn command_ack(command: MavCmd, result: MavResult, target: (u8, u8)) -> MavMessage {
     MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {

@@ -23,6 +23,8 @@ pub(super) enum End {
     Error(io::Error),
     /// The server is shutting down.
     Shutdown,
+    /// The physics state stopped being finite; the server stops.
+    Diverged,
 }
 
 impl fmt::Display for End {
@@ -31,6 +33,7 @@ impl fmt::Display for End {
             End::Closed => write!(f, "closed by the autopilot"),
             End::Error(e) => write!(f, "{e}"),
             End::Shutdown => write!(f, "shutdown"),
+            End::Diverged => write!(f, "physics diverged"),
         }
     }
 }
@@ -124,6 +127,9 @@ impl Server {
         loop {
             if shutdown.load(Ordering::Relaxed) {
                 return Ok(End::Shutdown);
+            }
+            if self.sim.non_finite_at_us().is_some() {
+                return Ok(End::Diverged);
             }
             if s.lockstep.is_active() {
                 if !self.lockstep_turn(conn, s)? {
@@ -302,6 +308,14 @@ impl Server {
             gate.wait_for(self.sim.time_us() + self.period_us);
         }
         let frame = self.advance();
+        if let Some(t_us) = self.sim.non_finite_at_us() {
+            // No frame of NaNs: tell the autopilot why the link is about to close instead.
+            self.writer
+                .push(&messages::statustext_critical(&super::divergence_text(
+                    t_us,
+                )));
+            return self.flush(conn);
+        }
         if lockstep {
             self.counters.exchanges += 1;
             self.pacer.pace(frame.time_us);
