@@ -37,11 +37,12 @@ use autopilot::vehicle::Vehicle;
 #[command(
     name = "airball-autopilot",
     version,
+    allow_negative_numbers = true,
     about = "Air-Ball autopilot (PX4-compatible MAVLink)"
 )]
 struct Args {
-    /// SITL instance: system id 1+N, ports 4560+N, 18570+N, 14580+N → 14540+N.
-    #[arg(long, default_value_t = 0)]
+    /// SITL instance 0..=99: system id 1+N, ports 4560+N, 18570+N, 14580+N → 14540+N.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u16).range(0..=99))]
     instance: u16,
     /// Simulator link, `tcp:HOST:PORT` (default tcp:127.0.0.1:4560+instance).
     #[arg(long, conflicts_with = "io")]
@@ -58,27 +59,36 @@ struct Args {
     /// API link remote address (default 127.0.0.1:14540+instance).
     #[arg(long)]
     api_remote: Option<SocketAddr>,
-    /// Bind address for both links (default 127.0.0.1; anything else, e.g. 0.0.0.0 on the
-    /// onboard computer, exposes the vehicle to the network).
+    /// Bind address of both MAVLink links, the only sockets that listen (default 127.0.0.1;
+    /// anything else, e.g. 0.0.0.0 on the onboard computer, exposes the vehicle to the
+    /// network); --gcs-remote and --api-remote must be reachable from it. The plant link is a
+    /// TCP client of --sim and listens on nothing.
     #[arg(long, default_value = "127.0.0.1")]
     bind: std::net::IpAddr,
     /// Link trusted with SETUP_SIGNING (and unsigned frames under MAV_SIGN_CFG 1): gcs, api,
     /// any or none (default: api when bound to loopback, none otherwise).
     #[arg(long)]
     signing_setup_link: Option<String>,
-    /// Give up if the plant is not reachable within this many seconds (0 = retry forever).
-    #[arg(long, default_value_t = 60.0)]
+    /// Give up if the plant is not reachable within this many seconds, 0..=86400 (0 = retry
+    /// forever).
+    #[arg(long, default_value_t = 60.0, value_parser = CONNECT_TIMEOUT_S.parser())]
     connect_timeout_s: f64,
-    /// Spin this long [µs] on the simulator link waiting for the next frame before blocking,
-    /// while frames come faster than that (0: always block; spinning pays only with a core
-    /// to spare for each process).
-    #[arg(long, default_value_t = 0)]
+    /// Spin this long [µs], 0..=1000000, on the simulator link waiting for the next frame
+    /// before blocking, while frames come faster than that (0: always block; spinning pays
+    /// only with a core to spare for each process).
+    #[arg(long, default_value_t = 0,
+          value_parser = clap::value_parser!(u64).range(0..=PLANT_SPIN_US_MAX))]
     plant_spin_us: u64,
     /// Shut down (as on SIGINT) when process PID, our parent, dies: a runner killed with
     /// SIGKILL then leaves no autopilot behind holding its ports.
-    #[arg(long, value_name = "PID")]
+    #[arg(long, value_name = "PID", value_parser = clap::value_parser!(i32).range(1..))]
     parent_pid: Option<i32>,
 }
+
+/// `--connect-timeout-s` [s]: a day at most (the `Duration` must exist; 0 means forever).
+const CONNECT_TIMEOUT_S: bounds::Range = bounds::Range::closed(0.0, 86_400.0);
+/// `--plant-spin-us` [µs]: a spin never holds a core for more than a second.
+const PLANT_SPIN_US_MAX: u64 = 1_000_000;
 
 /// Validated configuration.
 struct Config {
@@ -93,9 +103,6 @@ struct Config {
 
 impl Args {
     fn validate(self) -> Result<Config> {
-        if self.instance > 99 {
-            bail!("--instance {} out of range (0..=99)", self.instance);
-        }
         let plant = match (&self.sim, &self.io) {
             (Some(s), None) => PlantSpec::parse(s).with_context(|| format!("--sim {s}"))?,
             (None, Some(s)) => PlantSpec::parse(s).with_context(|| format!("--io {s}"))?,
@@ -111,6 +118,7 @@ impl Args {
                     ep.remote = r;
                 }
                 ep.bind.set_ip(self.bind);
+                check_remote(self.bind, ep.remote)?;
             }
         }
         links.core.signing_setup_link = match self.signing_setup_link.as_deref() {
@@ -120,10 +128,8 @@ impl Args {
                 format!("--signing-setup-link {s}: expected gcs, api, any or none")
             })?,
         };
+        // In range (clap, CONNECT_TIMEOUT_S), so the Duration exists.
         let t = self.connect_timeout_s;
-        if !t.is_finite() || t < 0.0 {
-            bail!("--connect-timeout-s must be ≥ 0 (got {t})");
-        }
         Ok(Config {
             instance: self.instance,
             plant,
@@ -134,6 +140,24 @@ impl Args {
             parent_pid: self.parent_pid,
         })
     }
+}
+
+/// A link's `remote` must be reachable from a socket bound to `bind`: same address family,
+/// a real port, and not off loopback while bound to loopback (every send would fail).
+fn check_remote(bind: std::net::IpAddr, remote: SocketAddr) -> Result<()> {
+    if remote.port() == 0 {
+        bail!("remote {remote}: port 0 is no destination");
+    }
+    if bind.is_ipv4() != remote.is_ipv4() {
+        bail!("remote {remote} is not the address family of --bind {bind}");
+    }
+    if bind.is_loopback() && !remote.ip().is_loopback() {
+        bail!(
+            "remote {remote} is not reachable from --bind {bind} (loopback): pass --bind with \
+             an address of the interface that reaches it"
+        );
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -147,7 +171,13 @@ fn main() -> ExitCode {
 }
 
 fn run() -> Result<ExitCode> {
-    let cfg = Args::parse().validate()?;
+    let cfg = match Args::parse().validate() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("airball-autopilot: error: {e:#}\n\nFor more information, try '--help'.");
+            return Ok(ExitCode::from(2));
+        }
+    };
     let stop = Arc::new(AtomicBool::new(false));
     install_signal_handlers(stop.clone())?;
     if let Some(pid) = cfg.parent_pid {
