@@ -93,7 +93,7 @@ pub fn num(x: f64) -> String {
     }
 }
 
-/// A value outside its [`Range`]: "`name` = value: must be within min..=max".
+/// A value outside its [`Range`]: "`name` must be within min..=max (got value)".
 #[derive(Debug, Clone, PartialEq)]
 pub struct OutOfRange {
     /// The flag or dotted field name.
@@ -105,10 +105,10 @@ pub struct OutOfRange {
 }
 
 impl OutOfRange {
-    /// The message without the name ("= 1e300: must be within 0<..=86400"), for callers whose
-    /// error type names the field itself.
+    /// The message without the name ("must be within 0<..=86400 (got 1e300)"), for callers
+    /// whose error type names the field itself.
     pub fn reason(&self) -> String {
-        format!("= {}: must be within {}", self.value, self.range)
+        format!("must be within {} (got {})", self.range, self.value)
     }
 }
 
@@ -142,7 +142,7 @@ mod tests {
             .unwrap_err();
         assert_eq!(
             e.to_string(),
-            "segment[0].duration_s = 1e300: must be within 0<..=86400"
+            "segment[0].duration_s must be within 0<..=86400 (got 1e300)"
         );
         let p = Range::closed(0.001, 1000.0).parser();
         assert_eq!(p("2"), Ok(2.0));

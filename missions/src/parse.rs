@@ -14,6 +14,38 @@ use crate::mission::{AttitudePath, AxisFrame, Mission, ProfileKind, Segment, Spi
 use crate::path::{PositionPath, Timing};
 use crate::profile::RampedRate;
 
+/// Ranges of the mission file's numbers (issue 16: `duration_s = 1e300` flew 0.007 s and
+/// ended with no message). Why these ends: a mission is flown in sim time counted in µs, one
+/// day of it is far beyond any flight; positions are a local NED frame around home, ten
+/// kilometres is beyond any mocap or test volume; a rate or turn count beyond these is no
+/// maneuver the vehicle can follow. Angles that only ever enter through sin/cos are bounded
+/// loosely (100 turns) so that a typo of orders of magnitude is still caught.
+pub mod limits {
+    use bounds::Range;
+
+    /// A segment's `duration_s` [s], and the whole mission's: at least one 10 ms setpoint
+    /// period or so (shorter is no segment the vehicle could fly), at most a day.
+    pub const DURATION_S: Range = Range::closed(0.01, 86_400.0);
+    /// `settle_s`, `ramp_s` [s].
+    pub const SETTLE_S: Range = Range::closed(0.0, 86_400.0);
+    /// Each coordinate of a position or centre [m].
+    pub const COORDINATE_M: Range = Range::closed(-10_000.0, 10_000.0);
+    /// A circle radius or figure-eight half length [m].
+    pub const LENGTH_M: Range = Range::above(0.0, 10_000.0);
+    /// Tolerances on position [m].
+    pub const TOLERANCE_M: Range = Range::above(0.0, 1_000.0);
+    /// Tolerances on attitude [deg].
+    pub const TOLERANCE_DEG: Range = Range::above(0.0, 180.0);
+    /// A spin rate's magnitude [deg/s].
+    pub const RATE_DPS: Range = Range::closed(-3_600.0, 3_600.0);
+    /// Turns of a periodic path.
+    pub const TURNS: Range = Range::closed(-10_000.0, 10_000.0);
+    /// A periodic path's `period_s` magnitude [s].
+    pub const PERIOD_S: Range = Range::closed(0.01, 86_400.0);
+    /// Angles [deg] (rotations, rpy).
+    pub const ANGLE_DEG: Range = Range::closed(-36_000.0, 36_000.0);
+}
+
 /// Default blend time of circle, figure-eight and spin rates [s].
 const DEFAULT_RAMP_S: f64 = 1.0;
 /// How far the start may lie from a circle or figure-eight crossing [m]; tight because the
@@ -43,27 +75,24 @@ impl Ctx<'_> {
         }
     }
 
-    fn positive(&self, field: &str, v: f64) -> R<f64> {
-        let v = self.finite(field, v)?;
-        if v > 0.0 {
-            Ok(v)
-        } else {
-            Err(self.err(field, format!("must be > 0 (got {v})")))
-        }
-    }
-
-    fn non_negative(&self, field: &str, v: f64) -> R<f64> {
-        let v = self.finite(field, v)?;
-        if v >= 0.0 {
-            Ok(v)
-        } else {
-            Err(self.err(field, format!("must be ≥ 0 (got {v})")))
-        }
+    /// `v` within `range`, else an error naming `field` and the range.
+    fn within(&self, field: &str, v: f64, range: bounds::Range) -> R<f64> {
+        range
+            .check(field, v)
+            .map_err(|e| self.err(field, e.reason()))
     }
 
     fn vec3(&self, field: &str, v: [f64; 3]) -> R<Vector3<f64>> {
         for (i, c) in v.iter().enumerate() {
             self.finite(&format!("{field}[{i}]"), *c)?;
+        }
+        Ok(Vector3::from(v))
+    }
+
+    /// A position [m]: each coordinate within [`limits::COORDINATE_M`].
+    fn position(&self, field: &str, v: [f64; 3]) -> R<Vector3<f64>> {
+        for (i, c) in v.iter().enumerate() {
+            self.within(&format!("{field}[{i}]"), *c, limits::COORDINATE_M)?;
         }
         Ok(Vector3::from(v))
     }
@@ -120,7 +149,7 @@ impl Ctx<'_> {
     }
 
     fn ramp(&self, field: &str, ramp: Option<f64>, default: f64, duration_s: f64) -> R<f64> {
-        let r = self.non_negative(field, ramp.unwrap_or(default))?;
+        let r = self.within(field, ramp.unwrap_or(default), limits::SETTLE_S)?;
         if 2.0 * r > duration_s {
             return Err(self.err(
                 field,
@@ -142,17 +171,21 @@ impl Ctx<'_> {
         let tau = std::f64::consts::TAU;
         match (turns, period_s) {
             (Some(n), None) => {
-                let n = self.finite(&format!("{field}.turns"), n)?;
+                let n = self.within(&format!("{field}.turns"), n, limits::TURNS)?;
                 if n == 0.0 {
                     return Err(self.err(&format!("{field}.turns"), "must be non-zero"));
                 }
                 Ok(RampedRate::for_total(tau * n, ramp_s, duration_s))
             }
             (None, Some(p)) => {
-                let p = self.finite(&format!("{field}.period_s"), p)?;
+                let f = format!("{field}.period_s");
+                let p = self.finite(&f, p)?;
                 if p == 0.0 {
-                    return Err(self.err(&format!("{field}.period_s"), "must be non-zero"));
+                    return Err(self.err(&f, "must be non-zero"));
                 }
+                self.within(&f, p.abs(), limits::PERIOD_S).map_err(|_| {
+                    self.err(&f, format!("|{p}| must be within {}", limits::PERIOD_S))
+                })?;
                 Ok(RampedRate {
                     rate: tau / p,
                     ramp_s,
@@ -164,15 +197,22 @@ impl Ctx<'_> {
     }
 
     fn tolerance(&self, field: &str, base: Option<&Tolerance>, t: &ToleranceFile) -> R<Tolerance> {
+        let range = |key: &str| {
+            if key.ends_with("_deg") {
+                limits::TOLERANCE_DEG
+            } else {
+                limits::TOLERANCE_M
+            }
+        };
         let req = |v: Option<f64>, b: Option<f64>, key: &str| -> R<f64> {
             let f = format!("{field}.{key}");
             match v.or(b) {
-                Some(x) => self.positive(&f, x),
+                Some(x) => self.within(&f, x, range(key)),
                 None => Err(self.err(&f, "required in the header tolerance")),
             }
         };
         let opt = |v: Option<f64>, b: Option<f64>, key: &str| -> R<Option<f64>> {
-            v.map(|x| self.positive(&format!("{field}.{key}"), x))
+            v.map(|x| self.within(&format!("{field}.{key}"), x, range(key)))
                 .transpose()
                 .map(|o| o.or(b))
         };
@@ -198,7 +238,7 @@ impl Ctx<'_> {
                 "attitude_rms_deg",
             )?,
             settle_s: match t.settle_s {
-                Some(s) => self.non_negative(&format!("{field}.settle_s"), s)?,
+                Some(s) => self.within(&format!("{field}.settle_s"), s, limits::SETTLE_S)?,
                 None => base.map_or(0.0, |b| b.settle_s),
             },
         })
@@ -224,7 +264,10 @@ impl Ctx<'_> {
             ));
         }
         if let Some(rpy) = a.rpy_deg {
-            let v = self.vec3(&format!("{field}.rpy_deg"), rpy)?;
+            for (i, c) in rpy.iter().enumerate() {
+                self.within(&format!("{field}.rpy_deg[{i}]"), *c, limits::ANGLE_DEG)?;
+            }
+            let v = Vector3::from(rpy);
             return Ok(Some(crate::attitude::from_rpy(
                 v.x.to_radians(),
                 v.y.to_radians(),
@@ -254,7 +297,7 @@ impl Ctx<'_> {
             };
             let u = self.axis(&format!("{field}.axis"), axis)?;
             let ang = self
-                .finite(&format!("{field}.angle_deg"), angle)?
+                .within(&format!("{field}.angle_deg"), angle, limits::ANGLE_DEG)?
                 .to_radians();
             return Ok(Some(UnitQuaternion::from_scaled_axis(u * ang)));
         }
@@ -280,7 +323,7 @@ impl Ctx<'_> {
         };
         let u = self.axis(&format!("{field}.about"), about)?;
         let ang = self
-            .finite(&format!("{field}.rotate_deg"), deg)?
+            .within(&format!("{field}.rotate_deg"), deg, limits::ANGLE_DEG)?
             .to_radians();
         let frame = self.frame(
             &format!("{field}.frame"),
@@ -297,7 +340,7 @@ impl Ctx<'_> {
 
     fn spin(&self, field: &str, s: &SpinFile, duration_s: f64) -> R<Spin> {
         let axis = self.axis(&format!("{field}.axis"), &s.axis)?;
-        let rate = self.finite(&format!("{field}.rate_dps"), s.rate_dps)?;
+        let rate = self.within(&format!("{field}.rate_dps"), s.rate_dps, limits::RATE_DPS)?;
         if rate == 0.0 {
             return Err(self.err(
                 &format!("{field}.rate_dps"),
@@ -351,7 +394,7 @@ fn segment(
 ) -> R<Segment> {
     let f = format!("segment[{i}]");
     let name = s.name.clone().unwrap_or_else(|| format!("segment {i}"));
-    let duration_s = ctx.positive(&format!("{f}.duration_s"), s.duration_s)?;
+    let duration_s = ctx.within(&format!("{f}.duration_s"), s.duration_s, limits::DURATION_S)?;
     let tolerance = match &s.tolerance {
         Some(t) => ctx.tolerance(&format!("{f}.tolerance"), Some(base_tol), t)?,
         None => *base_tol,
@@ -398,7 +441,7 @@ fn segment(
             let position = match s.position_ned_m {
                 Some(p1) => PositionPath::Line {
                     p0,
-                    p1: ctx.vec3(&format!("{f}.position_ned_m"), p1)?,
+                    p1: ctx.position(&format!("{f}.position_ned_m"), p1)?,
                     timing,
                 },
                 None => PositionPath::Hold(p0),
@@ -423,8 +466,8 @@ fn segment(
                 ));
             };
             let cf = format!("{f}.circle");
-            let centre = ctx.vec3(&format!("{cf}.centre_ned_m"), c.centre_ned_m)?;
-            let radius_m = ctx.positive(&format!("{cf}.radius_m"), c.radius_m)?;
+            let centre = ctx.position(&format!("{cf}.centre_ned_m"), c.centre_ned_m)?;
+            let radius_m = ctx.within(&format!("{cf}.radius_m"), c.radius_m, limits::LENGTH_M)?;
             let (e1, e2) = ctx.plane(&format!("{cf}.plane"), c.plane.as_deref())?;
             let ramp = ctx.ramp(
                 &format!("{cf}.ramp_s"),
@@ -470,8 +513,16 @@ fn segment(
                 ));
             };
             let gf = format!("{f}.figure8");
-            let half_length_m = ctx.positive(&format!("{gf}.half_length_m"), g.half_length_m)?;
-            let half_width_m = ctx.positive(&format!("{gf}.half_width_m"), g.half_width_m)?;
+            let half_length_m = ctx.within(
+                &format!("{gf}.half_length_m"),
+                g.half_length_m,
+                limits::LENGTH_M,
+            )?;
+            let half_width_m = ctx.within(
+                &format!("{gf}.half_width_m"),
+                g.half_width_m,
+                limits::LENGTH_M,
+            )?;
             let (e1, e2) = ctx.plane(&format!("{gf}.plane"), g.plane.as_deref())?;
             let ramp = ctx.ramp(
                 &format!("{gf}.ramp_s"),
@@ -531,7 +582,7 @@ pub(crate) fn build(file: &Path, raw: MissionFile) -> R<Mission> {
     let default_tolerance = ctx.tolerance("tolerance", None, &raw.tolerance)?;
     let init = raw.initial.unwrap_or_default();
     let p0 = match init.position_ned_m {
-        Some(p) => ctx.vec3("initial.position_ned_m", p)?,
+        Some(p) => ctx.position("initial.position_ned_m", p)?,
         None => Vector3::zeros(),
     };
     let q0 = match &init.attitude {
@@ -554,6 +605,15 @@ pub(crate) fn build(file: &Path, raw: MissionFile) -> R<Mission> {
         let seg = segment(&ctx, i, s, t, p, q, &default_tolerance)?;
         let (kin, att) = seg.eval(seg.duration_s);
         t = seg.t_end_s();
+        if !limits::DURATION_S.contains(t) {
+            return Err(ctx.err(
+                &format!("segment[{i}].duration_s"),
+                format!(
+                    "brings the mission to {t} s: the whole mission must be within {}",
+                    limits::DURATION_S
+                ),
+            ));
+        }
         p = kin.p_ned;
         q = att.q_ned_frd;
         segments.push(seg);

@@ -2,8 +2,9 @@
 //! lockstep on TCP 4560+instance and streaming ground truth on UDP 19410+instance.
 //!
 //! Exit codes: 0 after SIGINT/SIGTERM (a second signal exits at once), 2 for bad arguments
-//! (every number outside its range, `sitl::server::limits`, named with the range), 1 for
-//! runtime errors (airframe file, sockets), 3 when the physics state stopped being finite.
+//! (every number outside its range, `sitl::server::limits`, named with the range) and bad
+//! airframe files (a field out of range or physically impossible, named), 1 for runtime
+//! errors (unreadable airframe file, sockets), 3 when the physics state stopped being finite.
 //!
 //! Every socket binds `--bind` (127.0.0.1 by default): the TCP listener, the ground-truth UDP
 //! socket and the gate socket. MAV_CMD_INJECT_FAILURE on the ground-truth socket is obeyed
@@ -17,7 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context as _;
 use clap::Parser;
-use sitl::airframe::Airframe;
+use sitl::airframe::{Airframe, AirframeError};
 use sitl::server::limits;
 use sitl::server::lockstep::Speed;
 use sitl::server::{SIM_BASE_PORT, Server, ServerConfig};
@@ -269,10 +270,26 @@ fn run() -> anyhow::Result<ExitCode> {
         }
     };
     let airframe = match &cfg.airframe {
-        Some(path) => Airframe::load(path)?,
+        Some(path) => match Airframe::load(path) {
+            Ok(a) => a,
+            // A field out of range or nonsense is a usage error, like a bad flag; an
+            // unreadable file is a runtime one.
+            Err(e @ (AirframeError::Parse { .. } | AirframeError::Invalid { .. })) => {
+                eprintln!("airball-sitl: error: {e}");
+                return Ok(ExitCode::from(2));
+            }
+            Err(e) => return Err(e.into()),
+        },
         None => Airframe::default(),
     };
-    let sim = Simulator::new(airframe, cfg.seed, cfg.physics_rate_hz)?;
+    let sim = match Simulator::new(airframe, cfg.seed, cfg.physics_rate_hz) {
+        Ok(s) => s,
+        // The airframe does not suit this --rate (time constants, contact stiffness).
+        Err(e) => {
+            eprintln!("airball-sitl: error: {e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
     let mut server = Server::bind(cfg.server, sim)?;
     let shutdown = Arc::new(AtomicBool::new(false));
     install_signal_handlers(shutdown.clone())?;

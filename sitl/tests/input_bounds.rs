@@ -97,7 +97,7 @@ fn nonsense_airframes_are_refused_at_start() {
         let path = airframe_file(name, edit);
         let (code, stderr) =
             run_to_exit(&["--instance", "44", "--airframe", path.to_str().unwrap()]);
-        assert_eq!(code, Some(1), "{name}: {stderr}");
+        assert_eq!(code, Some(2), "{name}: {stderr}");
         assert!(
             stderr.contains(needle),
             "{name}: stderr lacks {needle:?}: {stderr}"
@@ -115,7 +115,7 @@ fn nonsense_airframes_are_refused_at_start() {
         "--lockstep-rate",
         "250",
     ]);
-    assert_eq!(code, Some(1), "{stderr}");
+    assert_eq!(code, Some(2), "{stderr}");
     assert!(stderr.contains("servos.time_constant_s"), "{stderr}");
 }
 

@@ -1,7 +1,9 @@
 """Fault injection into `airball-sitl`: PX4's MAV_CMD_INJECT_FAILURE on the ground-truth socket.
 
 The simulator reads COMMAND_LONGs on the socket it streams ground truth from (UDP, to
-19410+instance) and answers COMMAND_ACK to the sender; pymavlink's `udpin` connection replies to
+19410+instance) and answers COMMAND_ACK to the sender; it obeys MAV_CMD_INJECT_FAILURE only when
+started with `--allow-failure-injection` (harness.processes passes it) and only from loopback,
+and answers DENIED otherwise; pymavlink's `udpin` connection replies to
 the last sender by itself, so the `Truth` listener of harness.vehicle is all a test needs. The
 autopilot is never told: it has to notice from what it measures (sitl/src/faults.rs).
 
@@ -86,5 +88,7 @@ def servo_stuck(truth, rotor):
 def _accepted(ack):
     result, t = ack
     if result != M.MAV_RESULT_ACCEPTED:
-        raise AssertionError(f"INJECT_FAILURE refused: result {result}")
+        hint = (" (DENIED: was airball-sitl started with --allow-failure-injection?)"
+                if result == M.MAV_RESULT_DENIED else "")
+        raise AssertionError(f"INJECT_FAILURE refused: result {result}{hint}")
     return t

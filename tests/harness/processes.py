@@ -88,9 +88,20 @@ class Proc:
             return ""
 
 
+#: Flags every simulator started by the tests gets: the fault cards inject failures on the
+#: ground-truth socket (harness.faults), which airball-sitl obeys only when told so.
+SITL_TEST_FLAGS = ["--allow-failure-injection"]
+
+
 def start(name: str, args: list, log_dir: Path, ready_text: str | None = None,
-          ready_timeout: float = 20.0) -> Proc:
-    """Start a binary from the build directory; wait for `ready_text` in its output."""
+          ready_timeout: float = 20.0, failure_injection: bool = True) -> Proc:
+    """Start a binary from the build directory; wait for `ready_text` in its output.
+
+    `airball-sitl` gets SITL_TEST_FLAGS unless `failure_injection` is False (a card that
+    checks the simulator's default refuses injection).
+    """
+    if name == "airball-sitl" and failure_injection:
+        args = [*SITL_TEST_FLAGS, *args]
     log_dir.mkdir(parents=True, exist_ok=True)
     log_path = log_dir / f"{name}.log"
     log = open(log_path, "wb")

@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use super::results::RunRecord;
 use super::vary::Variations;
 use super::{BatchError, BatchOptions, BatchOutcome, KeepLogs, default_jobs, merge, run_batch};
+use crate::error::MissionError;
 use crate::runner::cli::{BatchArgs, BatchMergeArgs, LogsArg};
 use crate::runner::{exit, run_dir_name};
 
@@ -107,6 +108,12 @@ fn error_code(what: &str, e: &BatchError) -> u8 {
     eprintln!("airball {what}: {e}");
     match e {
         BatchError::Interrupted => exit::INTERRUPTED,
+        // A mission or airframe field out of range or nonsense: refused like a bad flag.
+        BatchError::Mission(MissionError::Parse { .. } | MissionError::Invalid { .. })
+        | BatchError::Airframe(
+            sitl::airframe::AirframeError::Parse { .. }
+            | sitl::airframe::AirframeError::Invalid { .. },
+        ) => exit::USAGE,
         _ => exit::ERROR,
     }
 }

@@ -80,8 +80,18 @@ fn main() -> ExitCode {
             }
             Err(e) => {
                 eprintln!("airball fly: {e:#}");
+                let bad_file = matches!(
+                    e.downcast_ref::<missions::MissionError>(),
+                    Some(
+                        missions::MissionError::Parse { .. }
+                            | missions::MissionError::Invalid { .. }
+                    )
+                );
                 let code = if interrupted.load(Ordering::Relaxed) {
                     exit::INTERRUPTED
+                } else if bad_file {
+                    // A mission field out of range or nonsense: refused like a bad flag.
+                    exit::USAGE
                 } else {
                     exit::ERROR
                 };

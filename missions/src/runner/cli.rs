@@ -38,29 +38,41 @@ impl fmt::Display for Speed {
     }
 }
 
-/// Parse `X` (positive, finite) or `max`.
+/// Parse `X` (within the simulator's [`sitl::server::limits::SPEED_FACTOR`]) or `max`.
 pub fn parse_speed(s: &str) -> Result<Speed, String> {
     if s.eq_ignore_ascii_case("max") {
         return Ok(Speed::Max);
     }
+    let range = sitl::server::limits::SPEED_FACTOR;
     match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(Speed::Factor(x)),
-        _ => Err(format!("`{s}` is neither a positive number nor `max`")),
+        Ok(x) if range.contains(x) => Ok(Speed::Factor(x)),
+        _ => Err(format!(
+            "`{s}` is neither a number within {range} nor `max`"
+        )),
     }
 }
 
-fn positive(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
-        _ => Err(format!("`{s}` is not a positive number")),
-    }
-}
+/// Ranges of the numeric flags (issue 16: a number outside is refused by clap with exit 2,
+/// naming the flag and the range, instead of overflowing a `Duration` mid-flight).
+pub mod limits {
+    use bounds::Range;
 
-fn non_negative(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
-        _ => Err(format!("`{s}` is not a number ≥ 0")),
-    }
+    /// `--hover-height` [m]: above the resting point, below any sensible test volume.
+    pub const HOVER_HEIGHT_M: Range = Range::above(0.0, 100.0);
+    /// `--hover-hold` [s of sim time].
+    pub const HOVER_HOLD_S: Range = Range::above(0.0, 3600.0);
+    /// `--setpoint-rate` [Hz of sim time]: at most one setpoint per autopilot tick or so.
+    pub const SETPOINT_RATE_HZ: Range = Range::closed(1.0, 1000.0);
+    /// `--lookahead-ms` [ms of sim time].
+    pub const LOOKAHEAD_MS: Range = Range::closed(0.0, 1000.0);
+    /// `--spin-us` [µs], as the simulator's `--spin-us`.
+    pub const SPIN_US_MAX: u64 = sitl::server::limits::SPIN_US_MAX;
+    /// `airball batch --runs`.
+    pub const RUNS_MAX: u64 = 1_000_000;
+    /// `airball batch --jobs`.
+    pub const JOBS_MAX: u64 = 1024;
+    /// `--min-pass-rate`.
+    pub const FRACTION: Range = Range::closed(0.0, 1.0);
 }
 
 /// `airball`: run the Air-Ball SITL for a ground station, fly missions, rebuild reports.
@@ -113,7 +125,8 @@ pub struct ProcessArgs {
     /// idle CPU costs tens of µs per exchange; spinning keeps the lockstep off the idle path
     /// (`missions/benches/e2e_mavlink.rs`: 51× → 155× real time on an idle 2-vCPU VM), but
     /// loses when other work competes for the cores.
-    #[arg(long, value_name = "US")]
+    #[arg(long, value_name = "US",
+          value_parser = clap::value_parser!(u64).range(0..=limits::SPIN_US_MAX))]
     pub spin_us: Option<u64>,
     /// Extra argument for airball-sitl (repeatable), e.g. `--sitl-arg=--rate --sitl-arg=2000`.
     #[arg(long = "sitl-arg", value_name = "ARG", allow_hyphen_values = true)]
@@ -139,6 +152,7 @@ pub struct SimArgs {
 
 /// `airball fly`.
 #[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct FlyArgs {
     /// Mission file (TOML), e.g. missions/maneuvers/hover.toml.
     pub mission: PathBuf,
@@ -154,17 +168,17 @@ pub struct FlyArgs {
     /// Send the autopilot's GCS link here instead of its default 127.0.0.1:14550.
     #[arg(long, value_name = "HOST:PORT")]
     pub gcs_remote: Option<SocketAddr>,
-    /// Hover point height above the resting position [m].
-    #[arg(long, value_name = "M", default_value = "3", value_parser = positive)]
+    /// Hover point height above the resting position [m], 0<..=100.
+    #[arg(long, value_name = "M", default_value = "3", value_parser = limits::HOVER_HEIGHT_M.parser())]
     pub hover_height: f64,
-    /// Hold at the hover point before the mission [s of sim time].
-    #[arg(long, value_name = "S", default_value = "2", value_parser = positive)]
+    /// Hold at the hover point before the mission [s of sim time], 0<..=3600.
+    #[arg(long, value_name = "S", default_value = "2", value_parser = limits::HOVER_HOLD_S.parser())]
     pub hover_hold: f64,
-    /// Pose setpoints per second of sim time.
-    #[arg(long, value_name = "HZ", default_value = "50", value_parser = positive)]
+    /// Pose setpoints per second of sim time, 1..=1000.
+    #[arg(long, value_name = "HZ", default_value = "50", value_parser = limits::SETPOINT_RATE_HZ.parser())]
     pub setpoint_rate: f64,
-    /// Setpoint stamp ahead of the vehicle clock [ms of sim time].
-    #[arg(long, value_name = "MS", default_value = "10", value_parser = non_negative)]
+    /// Setpoint stamp ahead of the vehicle clock [ms of sim time], 0..=1000.
+    #[arg(long, value_name = "MS", default_value = "10", value_parser = limits::LOOKAHEAD_MS.parser())]
     pub lookahead_ms: f64,
     /// Fly as a plain ground station, outside the lockstep: without this the autopilot's
     /// simulator link runs through a gate that keeps the vehicle within 0.03 s of sim time of
@@ -195,13 +209,6 @@ fn vary_spec(s: &str) -> Result<String, String> {
         .map_err(|e| e.to_string())
 }
 
-fn fraction(s: &str) -> Result<f64, String> {
-    match s.parse::<f64>() {
-        Ok(x) if (0.0..=1.0).contains(&x) => Ok(x),
-        _ => Err(format!("`{s}` is not a fraction in [0, 1]")),
-    }
-}
-
 /// Per-run flight logs kept by `airball batch`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum LogsArg {
@@ -225,13 +232,13 @@ pub struct BatchArgs {
     /// Mission file (TOML), e.g. missions/maneuvers/hover.toml.
     pub mission: PathBuf,
     /// Runs in the campaign.
-    #[arg(long, short = 'n', default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, short = 'n', default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=limits::RUNS_MAX))]
     pub runs: u64,
     /// Campaign seed: run k draws its airframe and noise seed from (seed, k) only.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Threads [default: every core].
-    #[arg(long, short = 'j', value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, short = 'j', value_parser = clap::value_parser!(u64).range(1..=limits::JOBS_MAX))]
     pub jobs: Option<u64>,
     /// Campaign directory [default: runs/batch-<mission>-<UTC timestamp>].
     #[arg(long, value_name = "DIR")]
@@ -253,7 +260,7 @@ pub struct BatchArgs {
     #[arg(long, value_enum, default_value = "none")]
     pub logs: LogsArg,
     /// Exit with status 1 when fewer than this fraction of the runs pass.
-    #[arg(long, value_name = "R", default_value = "1", value_parser = fraction)]
+    #[arg(long, value_name = "R", default_value = "1", value_parser = limits::FRACTION.parser())]
     pub min_pass_rate: f64,
     /// Time every stage of the loop and print µs of wall time per second of sim time.
     #[arg(long)]
@@ -273,6 +280,6 @@ pub struct BatchMergeArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Exit with status 1 when fewer than this fraction of the runs pass.
-    #[arg(long, value_name = "R", default_value = "1", value_parser = fraction)]
+    #[arg(long, value_name = "R", default_value = "1", value_parser = limits::FRACTION.parser())]
     pub min_pass_rate: f64,
 }

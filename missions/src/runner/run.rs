@@ -354,6 +354,12 @@ pub fn fly(args: &FlyArgs, interrupted: &AtomicBool) -> anyhow::Result<FlyResult
     if matches!(error, Some(FlightError::External(_))) && interrupted.load(Ordering::Relaxed) {
         error = Some(FlightError::Interrupted);
     }
+    // A run that ends in error always says why (it used to exit 3 with "error": null).
+    if error.is_none() && outcome.rows.is_empty() {
+        error = Some(FlightError::External(
+            "the flight ended without a single logged sample: nothing to report".into(),
+        ));
+    }
     progress.phase("stopping the processes");
     group.stop_all();
     drop(links);
