@@ -10,7 +10,7 @@ const AIRBALL: &str = env!("CARGO_BIN_EXE_airball");
 
 fn scratch() -> PathBuf {
     let d = std::env::temp_dir().join(format!("airball-input-bounds-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
+    std::fs::create_dir_all(&d).expect("scratch directory");
     d
 }
 
@@ -20,7 +20,7 @@ fn airball(args: &[&str]) -> Output {
         .args(args)
         .env("AIRBALL_BIN_DIR", scratch().join("no-binaries-here"))
         .output()
-        .unwrap()
+        .expect("run airball")
 }
 
 fn hover() -> &'static str {
@@ -73,7 +73,7 @@ fn mission_with(dir: &Path, name: &str, segment: &str) -> PathBuf {
          [[segment]]\n{segment}\n"
     );
     let path = dir.join(format!("{name}.toml"));
-    std::fs::write(&path, text).unwrap();
+    std::fs::write(&path, text).expect("write the mission");
     path
 }
 

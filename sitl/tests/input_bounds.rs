@@ -50,16 +50,20 @@ fn airframe_file(name: &str, edit: impl FnOnce(&mut Airframe)) -> PathBuf {
     let mut a = Airframe::default();
     edit(&mut a);
     let dir = std::env::temp_dir().join(format!("airball-sitl-bounds-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::create_dir_all(&dir).expect("scratch directory");
     let path = dir.join(format!("{name}.toml"));
-    std::fs::write(&path, a.to_toml_string().unwrap()).unwrap();
+    let text = a.to_toml_string().expect("serialise the airframe");
+    std::fs::write(&path, text).expect("write the airframe");
     path
 }
+
+/// A change to the shipped airframe.
+type Edit = Box<dyn FnOnce(&mut Airframe)>;
 
 /// Airframes that parse but make no physical sense are refused at load, naming the field.
 #[test]
 fn nonsense_airframes_are_refused_at_start() {
-    let cases: Vec<(&str, Box<dyn FnOnce(&mut Airframe)>, &str)> = vec![
+    let cases: Vec<(&str, Edit, &str)> = vec![
         // Arms and sits in Takeoff forever on main.
         (
             "zero_thrust",
