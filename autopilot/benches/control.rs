@@ -6,12 +6,15 @@
 //!   logic, residual passes, servo model), in hover and mid-flip (shafts swinging, weighted);
 //! - `controller/update`: one SMC tick;
 //! - `tick/controller+allocation`: both, with the anti-windup feedback; the estimator is a
-//!   separate module (another stage of the tick) and is not included here.
+//!   separate module (another stage of the tick) and is not included here;
+//! - `*_diff` (`allocation/allocate_hover_diff`, `allocation/allocate_flipping_diff`,
+//!   `tick/controller+allocation_diff`): the same with the differential allocation
+//!   (ALLOC_METHOD 1), side by side with the baseline.
 
 // criterion_group! generates an undocumented public function.
 #![allow(missing_docs)]
 
-use autopilot::allocation::{Allocator, AllocatorConfig};
+use autopilot::allocation::{AllocMethod, Allocator, AllocatorConfig};
 use autopilot::control::{SmcConfig, SmcController};
 use autopilot::model::VehicleModel;
 use autopilot::types::{Estimate, PoseReference, ROTORS, Wrench};
@@ -40,6 +43,13 @@ fn estimate(q: UnitQuaternion<f64>) -> Estimate {
     }
 }
 
+fn config(method: AllocMethod) -> AllocatorConfig {
+    AllocatorConfig {
+        method,
+        ..AllocatorConfig::default()
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let m = VehicleModel::default();
     let q = UnitQuaternion::from_euler_angles(0.3, 0.9, -0.2);
@@ -58,24 +68,29 @@ fn bench(c: &mut Criterion) {
         })
     });
 
-    let mut settled = Allocator::new(m, AllocatorConfig::default());
-    for _ in 0..500 {
-        settled.allocate(&w, None, DT);
-    }
-    c.bench_function("allocation/allocate_hover", |b| {
-        b.iter(|| settled.allocate(black_box(&w), None, DT))
-    });
+    for (method, suffix) in [
+        (AllocMethod::Pinv, ""),
+        (AllocMethod::Differential, "_diff"),
+    ] {
+        let mut settled = Allocator::new(m, config(method));
+        for _ in 0..500 {
+            settled.allocate(&w, None, DT);
+        }
+        c.bench_function(&format!("allocation/allocate_hover{suffix}"), |b| {
+            b.iter(|| settled.allocate(black_box(&w), None, DT))
+        });
 
-    // Mid-flip: the demanded direction turns every call, shafts lag, weights are active.
-    let mut flipping = Allocator::new(m, AllocatorConfig::default());
-    let mut angle = 0.0f64;
-    c.bench_function("allocation/allocate_flipping", |b| {
-        b.iter(|| {
-            angle += 90f64.to_radians() * DT;
-            let qf = UnitQuaternion::from_scaled_axis(Vector3::y() * angle);
-            flipping.allocate(black_box(&hover_wrench(&m, &qf)), None, DT)
-        })
-    });
+        // Mid-flip: the demanded direction turns every call, shafts lag, weights are active.
+        let mut flipping = Allocator::new(m, config(method));
+        let mut angle = 0.0f64;
+        c.bench_function(&format!("allocation/allocate_flipping{suffix}"), |b| {
+            b.iter(|| {
+                angle += 90f64.to_radians() * DT;
+                let qf = UnitQuaternion::from_scaled_axis(Vector3::y() * angle);
+                flipping.allocate(black_box(&hover_wrench(&m, &qf)), None, DT)
+            })
+        });
+    }
 
     let mut ctrl = SmcController::new(SmcConfig::default(), m);
     let est = estimate(q);
@@ -88,17 +103,22 @@ fn bench(c: &mut Criterion) {
         b.iter(|| ctrl.update(black_box(&r), black_box(&est), DT))
     });
 
-    let mut ctrl = SmcController::new(SmcConfig::default(), m);
-    let mut alloc = Allocator::new(m, AllocatorConfig::default());
-    let shafts = [0.1, -0.2, 0.3, 0.0, 1.0, -1.0];
-    c.bench_function("tick/controller+allocation", |b| {
-        b.iter(|| {
-            let (w, status) = ctrl.update(black_box(&r), black_box(&est), DT);
-            let out = alloc.allocate(&w, Some(black_box(&shafts)), DT);
-            ctrl.note_allocation(&out.feedback());
-            (out.to_outputs(true), status)
-        })
-    });
+    for (method, suffix) in [
+        (AllocMethod::Pinv, ""),
+        (AllocMethod::Differential, "_diff"),
+    ] {
+        let mut ctrl = SmcController::new(SmcConfig::default(), m);
+        let mut alloc = Allocator::new(m, config(method));
+        let shafts = [0.1, -0.2, 0.3, 0.0, 1.0, -1.0];
+        c.bench_function(&format!("tick/controller+allocation{suffix}"), |b| {
+            b.iter(|| {
+                let (w, status) = ctrl.update(black_box(&r), black_box(&est), DT);
+                let out = alloc.allocate(&w, Some(black_box(&shafts)), DT);
+                ctrl.note_allocation(&out.feedback());
+                (out.to_outputs(true), status)
+            })
+        });
+    }
 }
 
 criterion_group!(benches, bench);

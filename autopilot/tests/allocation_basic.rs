@@ -1,15 +1,25 @@
 //! Allocation: decomposition round trip, hover split, all-attitude feasibility, saturation with
-//! attitude priority, failed-rotor reconfiguration, bad input.
+//! attitude priority, failed-rotor reconfiguration, bad input. These pin the pseudo-inverse
+//! baseline (ALLOC_METHOD 0, `allocator.rs`), which also runs the failure cases of the
+//! differential method; `allocation_differential.rs` tests the default method.
 
-use autopilot::allocation::{Allocator, AllocatorConfig, saturation};
+use autopilot::allocation::{AllocMethod, Allocator, AllocatorConfig, saturation};
 use autopilot::model::VehicleModel;
 use autopilot::types::{ROTORS, Wrench};
 use nalgebra::{UnitQuaternion, Vector3, Vector6};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 
+/// The baseline configuration (the tests below are about its pipeline).
+fn baseline() -> AllocatorConfig {
+    AllocatorConfig {
+        method: AllocMethod::Pinv,
+        ..AllocatorConfig::default()
+    }
+}
+
 fn allocator() -> Allocator {
-    Allocator::new(VehicleModel::default(), AllocatorConfig::default())
+    Allocator::new(VehicleModel::default(), baseline())
 }
 
 fn w6(w: &Wrench) -> Vector6<f64> {
@@ -274,7 +284,7 @@ fn thrust_follows_the_measured_shaft_not_the_command() {
     let plain = AllocatorConfig {
         min_weight: 1.0,
         residual_passes: 0,
-        ..AllocatorConfig::default()
+        ..baseline()
     };
     let mut a = Allocator::new(m, plain);
     settle(&mut a, &w);

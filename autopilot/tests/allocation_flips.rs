@@ -2,12 +2,20 @@
 //! (the body turns while holding gravity compensation). Shafts on the rotation axis accumulate
 //! 360° per flip; the allocator must unwind them within ±360° travel and keep the wrench.
 
-use autopilot::allocation::{Allocator, AllocatorConfig};
+use autopilot::allocation::{AllocMethod, Allocator, AllocatorConfig};
 use autopilot::model::VehicleModel;
 use autopilot::types::{ROTORS, Wrench};
 use nalgebra::{UnitQuaternion, Vector3};
 
 const DT: f64 = 0.004;
+
+/// The differential allocation (ALLOC_METHOD 1).
+fn differential() -> AllocatorConfig {
+    AllocatorConfig {
+        method: AllocMethod::Differential,
+        ..AllocatorConfig::default()
+    }
+}
 
 #[derive(Debug, Default)]
 struct FlipStats {
@@ -211,4 +219,34 @@ fn without_unwinding_the_travel_limit_loses_the_wrench() {
     );
     assert!(good.max_force_err < 0.5 * naive.max_force_err);
     assert!(good.rms_force_err < 0.25 * naive.rms_force_err);
+}
+
+#[test]
+fn the_differential_allocation_keeps_more_of_the_wrench_at_90_deg_s_about_the_arms() {
+    // Measured (this test prints both): about y and x the differential allocation keeps the
+    // force error at ≈ 4 % RMS, peaks ≈ 23 %, against the baseline's larger RMS; about the
+    // horizontal diagonal it is worse (≈ 27 % RMS), see the allocation module docs.
+    let bounds = Bounds {
+        rms_force: 0.06,
+        max_force: 0.3,
+        rms_torque_nm: 0.2,
+    };
+    for axis in [Vector3::y(), Vector3::x()] {
+        let d = flip(differential(), axis, 90f64.to_radians(), 5.0, true);
+        assert_within(
+            &d,
+            &format!("differential 90 deg/s about {:?}", axis.as_slice()),
+            &bounds,
+        );
+        let b = flip(
+            AllocatorConfig::default(),
+            axis,
+            90f64.to_radians(),
+            5.0,
+            true,
+        );
+        println!("baseline: {b:?}");
+        assert!(d.rms_force_err < b.rms_force_err, "{d:?} vs {b:?}");
+        assert!(d.unwinds >= 4, "five flips need unwinding: {}", d.unwinds);
+    }
 }

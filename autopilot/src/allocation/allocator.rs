@@ -43,6 +43,8 @@ pub struct Allocator {
     /// like a failed rotor, its thrust added afterwards.
     pub(super) held: Option<usize>,
     pub(super) shafts: [ShaftState; ROTORS],
+    /// State of the differential allocation (ALLOC_METHOD 1).
+    pub(super) diff: super::DiffState,
 }
 
 fn finite_wrench(w: &Wrench) -> bool {
@@ -163,6 +165,7 @@ impl Allocator {
                 weight: 1.0,
                 ..ShaftState::default()
             }; ROTORS],
+            diff: super::DiffState::default(),
         }
     }
 
@@ -250,6 +253,7 @@ impl Allocator {
                 ..ShaftState::default()
             };
         }
+        self.diff = super::DiffState::default();
     }
 
     /// The bare decomposition: u = A⁺ w for the current failure configuration (zero if the
@@ -619,7 +623,7 @@ impl Allocator {
         u_ach
     }
 
-    fn zero_allocation(
+    pub(super) fn zero_allocation(
         &self,
         commanded: Wrench,
         ref_rad: &[f64; ROTORS],

@@ -2,9 +2,50 @@
 
 use crate::control::{GainError, GainSpec};
 
+/// Which allocation runs in the tick (ALLOC_METHOD).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AllocMethod {
+    /// 0: the decomposition pseudo-inverse with the physical heuristics of `allocator.rs`
+    /// (the baseline).
+    Pinv,
+    /// 1: the differential allocation of `differential.rs`: thrust and shaft increments solved
+    /// as a box QP inside each servo's rate and travel. Falls back to the baseline while a
+    /// rotor is failed, a servo stuck or a direction held.
+    Differential,
+}
+
+impl AllocMethod {
+    /// The parameter value (0, 1).
+    pub fn code(self) -> f64 {
+        match self {
+            AllocMethod::Pinv => 0.0,
+            AllocMethod::Differential => 1.0,
+        }
+    }
+}
+
 /// Allocator configuration (the physical part after the pseudo-inverse).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AllocatorConfig {
+    /// Allocation method (ALLOC_METHOD). Default [`AllocMethod::Pinv`]: measured in closed
+    /// loop (allocation module docs), the differential method does not yet fly the flips as
+    /// well as the baseline.
+    pub method: AllocMethod,
+    /// Differential allocation: least thrust of a working rotor [N] (ALLOC_F_MIN). A rotor
+    /// that never reaches zero thrust never meets the atan2 singularity: its direction turns
+    /// continuously at the servo rate instead of jumping half a turn. Default 1 N.
+    pub diff_f_min_n: f64,
+    /// Differential allocation: weight of the torque error against the force error
+    /// [1/m²] (ALLOC_W_TRQ): attitude priority. Default 100.
+    pub diff_w_torque: f64,
+    /// Differential allocation: weight pulling each rotor's force toward its share of the
+    /// pseudo-inverse solution (ALLOC_W_PULL; null space: efficiency, shafts toward their
+    /// targets and unwound branches). Default 0.02.
+    pub diff_w_pull: f64,
+    /// Differential allocation: a shaft whose target is more than 120° away waits this long
+    /// before it swings [s] (ALLOC_SWING_T): a reversed demand that does not last is met by the
+    /// rotors that can meet it now. Default 0.2 s.
+    pub diff_swing_s: f64,
     /// Below this demanded rotor force [N] the shaft angle is held (atan2 is ill-defined near
     /// zero force). Default 0.5 N (1.5% of maximum thrust).
     pub hold_thrust_n: f64,
@@ -43,6 +84,11 @@ pub struct AllocatorConfig {
 impl Default for AllocatorConfig {
     fn default() -> Self {
         Self {
+            method: AllocMethod::Pinv,
+            diff_f_min_n: 1.0,
+            diff_w_torque: 100.0,
+            diff_w_pull: 0.02,
+            diff_swing_s: 0.2,
             hold_thrust_n: 0.5,
             travel_margin_rad: 5f64.to_radians(),
             unwind_start_rad: 190f64.to_radians(),
@@ -61,7 +107,42 @@ impl Default for AllocatorConfig {
 }
 
 /// The allocator's parameters (angles in radians). Defaults are `AllocatorConfig::default()`.
-pub const ALLOCATOR_PARAMS: [GainSpec; 13] = [
+pub const ALLOCATOR_PARAMS: [GainSpec; 18] = [
+    spec(
+        "ALLOC_METHOD",
+        "",
+        0.0,
+        1.0,
+        "Allocation: 0 pseudo-inverse, 1 differential QP",
+    ),
+    spec(
+        "ALLOC_F_MIN",
+        "N",
+        0.0,
+        10.0,
+        "Differential: least thrust of a rotor",
+    ),
+    spec(
+        "ALLOC_W_TRQ",
+        "1/m^2",
+        1.0,
+        10000.0,
+        "Differential: torque error weight",
+    ),
+    spec(
+        "ALLOC_W_PULL",
+        "",
+        0.0,
+        10.0,
+        "Differential: pull toward the pinv shares",
+    ),
+    spec(
+        "ALLOC_SWING_T",
+        "s",
+        0.0,
+        2.0,
+        "Differential: wait before a >120 deg swing",
+    ),
     spec(
         "CA_HOLD_THR",
         "N",
@@ -180,6 +261,10 @@ impl AllocatorConfig {
             "CA_UNW_LOAD" => &mut self.unwind_max_load,
             "CA_TIE_BAND" => &mut self.tie_band_rad,
             "CA_SRV_STEP" => &mut self.max_step_rad,
+            "ALLOC_F_MIN" => &mut self.diff_f_min_n,
+            "ALLOC_W_TRQ" => &mut self.diff_w_torque,
+            "ALLOC_W_PULL" => &mut self.diff_w_pull,
+            "ALLOC_SWING_T" => &mut self.diff_swing_s,
             _ => return None,
         })
     }
@@ -188,6 +273,9 @@ impl AllocatorConfig {
     pub fn get(&self, name: &str) -> Option<f64> {
         if name == "CA_RESID_PASS" {
             return Some(f64::from(self.residual_passes));
+        }
+        if name == "ALLOC_METHOD" {
+            return Some(self.method.code());
         }
         let mut c = *self;
         c.field_mut(name).map(|v| *v)
@@ -204,6 +292,15 @@ impl AllocatorConfig {
                 min: spec.min,
                 max: spec.max,
             });
+        }
+        if name == "ALLOC_METHOD" {
+            // Integer parameter: 0 or 1 (range checked above).
+            self.method = if value.round() >= 1.0 {
+                AllocMethod::Differential
+            } else {
+                AllocMethod::Pinv
+            };
+            return Ok(());
         }
         if name == "CA_RESID_PASS" {
             // Integer parameter: round to the nearest count (range checked above).
@@ -236,6 +333,9 @@ mod tests {
             let mut d = c;
             let mut probe = s.min + 0.37 * (s.max - s.min);
             if s.name == "CA_RESID_PASS" {
+                probe = 1.0;
+            }
+            if s.name == "ALLOC_METHOD" {
                 probe = 1.0;
             }
             d.set(s.name, probe).expect("in range");

@@ -44,17 +44,39 @@
 //! rate-aware differential/QP allocation of control_literature §6 (Cuniato 2024, MOMAV 2025)
 //! or faster servos.
 //!
+//! **Two methods, one interface** (`ALLOC_METHOD`, [`AllocMethod`]): 0 = the pipeline above
+//! (the default), 1 = the differential allocation of `differential.rs` (Cuniato 2024,
+//! Allenspach 2020, the rate bound of MOMAV 2025 as a hard box): thrust r_i along the measured
+//! shaft and a shaft increment Δδ_i per rotor, one 12-variable box QP per tick (wrench error
+//! with torque priority ALLOC_W_TRQ, null-space pull toward the pseudo-inverse shares
+//! ALLOC_W_PULL), |Δδ_i| ≤ δ̇_max dt inside the ±360° travel, f_min ≤ r_i ≤ f_max (ALLOC_F_MIN:
+//! no rotor passes through zero, so no direction jumps), the servo lag inverted in the command,
+//! a far target waiting ALLOC_SWING_T before it swings, at most one unwind at a time. With a
+//! failed rotor, a stuck servo or a held direction it falls back to method 0 (that
+//! reconfiguration is the baseline's).
+//!
+//! Measured (h/alloc, issue 12; 2-vCPU shared VM): open loop at 90°/s about x and y the
+//! differential method keeps 5 % RMS force error (baseline 8–10 %) and 0.15 N·m RMS torque
+//! (baseline 0.85); a force that reverses costs it ≤ 0.53 N·m of torque (baseline 8.4 N·m,
+//! all four planar rotors at 0 N while their shafts swing). In closed loop (`airball batch`,
+//! 40 runs, default variations) it is **not yet better**: 90°/s x/y 2/40 and 4/40 (baseline
+//! 2/100, 4/100), diagonal 0/40 (10/100), and it loses the 45°/s x/y flips the baseline flies
+//! 100/100 (1/40, 0/40), at 5–7× the in-process cost. So the baseline stays the default;
+//! see `tests/allocation_differential.rs` and `tests/allocation_flips.rs`.
+//!
 //! Pure: no I/O, no clock reads, no heap allocation in [`Allocator::allocate`].
 
 mod allocator;
 pub mod config;
+mod differential;
 pub mod effectiveness;
 pub mod shaft;
 mod stuck;
 mod unwind;
 
 pub use allocator::{Allocator, OPPOSITE};
-pub use config::{ALLOCATOR_PARAMS, AllocatorConfig};
+pub use config::{ALLOCATOR_PARAMS, AllocMethod, AllocatorConfig};
+pub use differential::DiffState;
 pub use stuck::StuckServo;
 
 use crate::types::{ActuatorOutputs, ROTORS, Wrench};

@@ -114,6 +114,9 @@ impl Allocator {
             Some((i, self.shafts[i].cmd_rad))
         });
         let Some((i, fallback_rad)) = stuck.or(held) else {
+            if self.cfg.method == super::AllocMethod::Differential && self.failed.is_none() {
+                return self.allocate_differential(wrench, measured_shaft_rad, dt_s);
+            }
             return self.allocate_free(wrench, measured_shaft_rad, dt_s);
         };
         let delta = measured_shaft_rad
