@@ -4,7 +4,7 @@
 //! - every shaft command is one the servo can follow within the tick (rate through the servo
 //!   lag, ±360° travel minus margin) and every thrust is within [f_min, f_max];
 //! - a commanded force that reverses is met by the rotors that can meet it now: the torque is
-//!   kept (measured 0.38–0.53 N·m worst against the baseline's 8.4 N·m), no rotor's thrust
+//!   kept (measured 0.70–0.97 N·m worst against the baseline's 8.4 N·m), no rotor's thrust
 //!   drops to zero (its direction stays defined), a reversal shorter than the swing wait swings
 //!   nothing; the baseline is flown through the same reversal as the comparison;
 //! - bad input is harmless, and a failed rotor falls back to the baseline reconfiguration.

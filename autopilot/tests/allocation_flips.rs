@@ -224,12 +224,12 @@ fn without_unwinding_the_travel_limit_loses_the_wrench() {
 #[test]
 fn the_differential_allocation_keeps_more_of_the_wrench_at_90_deg_s_about_the_arms() {
     // Measured (this test prints both): about y and x the differential allocation keeps the
-    // force error at ≈ 4 % RMS, peaks ≈ 23 %, against the baseline's larger RMS; about the
-    // horizontal diagonal it is worse (≈ 27 % RMS), see the allocation module docs.
+    // force error at ≈ 3 % RMS, peaks ≈ 16 %, torque ≈ 0.37 N·m RMS, against the baseline's
+    // 8–10 %, 35–40 %, 0.85 N·m; about the horizontal diagonal it is not better (module docs).
     let bounds = Bounds {
-        rms_force: 0.06,
-        max_force: 0.3,
-        rms_torque_nm: 0.2,
+        rms_force: 0.05,
+        max_force: 0.25,
+        rms_torque_nm: 0.5,
     };
     for axis in [Vector3::y(), Vector3::x()] {
         let d = flip(differential(), axis, 90f64.to_radians(), 5.0, true);
@@ -247,6 +247,7 @@ fn the_differential_allocation_keeps_more_of_the_wrench_at_90_deg_s_about_the_ar
         );
         println!("baseline: {b:?}");
         assert!(d.rms_force_err < b.rms_force_err, "{d:?} vs {b:?}");
+        assert!(d.rms_torque_err < b.rms_torque_err, "{d:?} vs {b:?}");
         assert!(d.unwinds >= 4, "five flips need unwinding: {}", d.unwinds);
     }
 }

@@ -36,7 +36,9 @@ pub struct AllocatorConfig {
     /// continuously at the servo rate instead of jumping half a turn. Default 1 N.
     pub diff_f_min_n: f64,
     /// Differential allocation: weight of the torque error against the force error
-    /// [1/m²] (ALLOC_W_TRQ): attitude priority. Default 100.
+    /// [1/m²] (ALLOC_W_TRQ): attitude priority. Default 10 (closed loop, flips_x/flips_y at
+    /// 45°/s, seed 11: 100 loses the force, 0.5–1.2 m; 3 loses attitude, 44°; 10 flies
+    /// 10–12 mm RMS).
     pub diff_w_torque: f64,
     /// Differential allocation: weight pulling each rotor's force toward its share of the
     /// pseudo-inverse solution (ALLOC_W_PULL; null space: efficiency, shafts toward their
@@ -86,7 +88,7 @@ impl Default for AllocatorConfig {
         Self {
             method: AllocMethod::Pinv,
             diff_f_min_n: 1.0,
-            diff_w_torque: 100.0,
+            diff_w_torque: 10.0,
             diff_w_pull: 0.02,
             diff_swing_s: 0.2,
             hold_thrust_n: 0.5,

@@ -56,13 +56,16 @@
 //! reconfiguration is the baseline's).
 //!
 //! Measured (h/alloc, issue 12; 2-vCPU shared VM): open loop at 90°/s about x and y the
-//! differential method keeps 5 % RMS force error (baseline 8–10 %) and 0.15 N·m RMS torque
-//! (baseline 0.85); a force that reverses costs it ≤ 0.53 N·m of torque (baseline 8.4 N·m,
-//! all four planar rotors at 0 N while their shafts swing). In closed loop (`airball batch`,
-//! 40 runs, default variations) it is **not yet better**: 90°/s x/y 2/40 and 4/40 (baseline
-//! 2/100, 4/100), diagonal 0/40 (10/100), and it loses the 45°/s x/y flips the baseline flies
-//! 100/100 (1/40, 0/40), at 5–7× the in-process cost. So the baseline stays the default;
-//! see `tests/allocation_differential.rs` and `tests/allocation_flips.rs`.
+//! differential method keeps 3 % RMS force error (baseline 8–10 %), peaks 16 % (35–40 %), and
+//! 0.37 N·m RMS torque (0.85); a force that reverses costs it ≤ 1 N·m of torque (baseline
+//! 8.4 N·m, all four planar rotors at 0 N while their shafts swing). In closed loop it is
+//! **not yet better**: `airball batch`, 40 runs, default variations, with ALLOC_W_TRQ 100 it
+//! flew 90°/s x/y 2/40 and 4/40 (baseline 2/100, 4/100), the diagonal 0/40 (10/100), and lost
+//! the 45°/s x/y flips the baseline flies 100/100; `tests/closed_loop.rs` seed 11 with
+//! ALLOC_W_TRQ 10 (the default now): flips_x 10.5 / 67.5 mm, 2.3 / 24.7° (baseline 9.67 /
+//! 90.9 mm, 0.21 / 1.35°), flips_y 12.1 / 108 mm (baseline 3.22 / 11.1 mm). Its tick costs
+//! 2.0–2.2 µs (criterion, baseline 1.1–1.6 µs), in process ≈ 33 % slower. So the baseline stays
+//! the default; see `tests/allocation_differential.rs` and `tests/allocation_flips.rs`.
 //!
 //! Pure: no I/O, no clock reads, no heap allocation in [`Allocator::allocate`].
 
