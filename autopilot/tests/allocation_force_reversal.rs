@@ -62,6 +62,7 @@ fn fly(method: AllocMethod, speed_mps: f64) -> Cycles {
             a_ned: [None; 3],
             yaw_rad: Some(0.0),
             yaw_rate_radps: None,
+            stamp_ms: None,
         };
         let t0 = rig.now_us();
         let mut next = t0;
@@ -82,6 +83,7 @@ fn fly(method: AllocMethod, speed_mps: f64) -> Cycles {
             a_ned: [None; 3],
             yaw_rad: Some(0.0),
             yaw_rate_radps: None,
+            stamp_ms: None,
         };
         let t1 = rig.now_us();
         let mut next = t1;
