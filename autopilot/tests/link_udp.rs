@@ -1,7 +1,8 @@
-//! The UDP links on real sockets (127.0.0.1, instance ports 60–69 only): unsolicited
-//! HEARTBEAT to the default remote, a full parameter download, two peers on one link, telemetry
-//! sent after the tick showing its result, and one datagram per message at real time but one
-//! per poll when the vehicle clock runs unpaced.
+//! The UDP links on real sockets (127.0.0.1, ephemeral ports only: nothing another process
+//! holds can collide with them): unsolicited HEARTBEAT to the default remote, a full parameter
+//! download, two peers on one link, telemetry sent after the tick showing its result, and one
+//! datagram per message at real time but one per poll when the vehicle clock runs unpaced.
+//! PX4's port arithmetic itself ([`LinkConfig::px4_sitl`]) is checked without binding it.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -11,27 +12,53 @@ use autopilot::link::{FakeVehicle, GcsServer, LinkConfig, UdpEndpoint};
 use autopilot::params::{ParamPersistence, ParamStore};
 use mavlink_ext::airball::*;
 
+/// The instance whose system id the links use (1 + 60); its PX4 ports are never bound here.
 const INSTANCE: u16 = 60;
 
 fn addr(port: u16) -> SocketAddr {
     SocketAddr::from(([127, 0, 0, 1], port))
 }
 
-/// Instance 60's PX4 ports, with the GCS link's remote moved off the shared 14550 to instance
-/// 61's API remote so that no other process's ground station port is touched.
-fn config() -> LinkConfig {
-    let mut cfg = LinkConfig::px4_sitl(INSTANCE);
-    cfg.gcs = Some(UdpEndpoint {
-        bind: addr(18570 + INSTANCE),
-        remote: addr(14540 + INSTANCE + 1),
-    });
-    cfg
-}
-
-fn client(port: u16) -> UdpSocket {
-    let s = UdpSocket::bind(addr(port)).expect("bind client");
+/// A client socket on an ephemeral 127.0.0.1 port, non-blocking.
+fn client() -> UdpSocket {
+    let s = UdpSocket::bind(addr(0)).expect("bind client");
     s.set_nonblocking(true).expect("non-blocking");
     s
+}
+
+/// Instance 60's link configuration (system id, rates, limits) with both links bound to
+/// ephemeral ports and their default remotes at two client sockets of ours, returned with it
+/// (API remote, GCS remote). The OS picks the ports atomically at bind, so no other vehicle,
+/// test or ground station on the machine can hold them.
+fn config() -> (LinkConfig, UdpSocket, UdpSocket) {
+    let (api_remote, gcs_remote) = (client(), client());
+    let mut cfg = LinkConfig::px4_sitl(INSTANCE);
+    cfg.gcs = Some(UdpEndpoint {
+        bind: addr(0),
+        remote: gcs_remote.local_addr().unwrap(),
+    });
+    cfg.api = Some(UdpEndpoint {
+        bind: addr(0),
+        remote: api_remote.local_addr().unwrap(),
+    });
+    (cfg, api_remote, gcs_remote)
+}
+
+#[test]
+fn px4_sitl_port_arithmetic() {
+    // mavlink_compat.md §1.1: GCS link 18570+i → 14550, API link 14580+i → 14540+i, system id
+    // 1+i (capped at 250), all on loopback. Checked as values: binding them would collide with
+    // any vehicle running on the machine.
+    for i in [0u16, 1, 9, 60, 99] {
+        let c = LinkConfig::px4_sitl(i);
+        let (gcs, api) = (c.gcs.unwrap(), c.api.unwrap());
+        assert_eq!(gcs.bind, addr(18570 + i), "instance {i}");
+        assert_eq!(gcs.remote, addr(14550), "instance {i}");
+        assert_eq!(api.bind, addr(14580 + i), "instance {i}");
+        assert_eq!(api.remote, addr(14540 + i), "instance {i}");
+        assert_eq!(c.core.system_id, (1 + i) as u8, "instance {i}");
+    }
+    assert_eq!(LinkConfig::px4_sitl(300).core.system_id, 250);
 }
 
 /// Every decodable message waiting on `s`.
@@ -56,7 +83,11 @@ fn send(s: &UdpSocket, to: SocketAddr, msg: &MavMessage) {
     s.send_to(&buf, to).expect("send");
 }
 
-/// Poll the server on a fake clock (4 ms per tick) until `done` or a 5 s wall-clock limit.
+/// Wall-clock guard of [`run`]: only for a hang (a broken server never gets `done`); a
+/// passing run needs a few hundred polls of the fake clock whatever the machine's load.
+const HANG_GUARD: Duration = Duration::from_secs(120);
+
+/// Poll the server on a fake clock (4 ms per tick) until `done`, or [`HANG_GUARD`].
 fn run(
     server: &mut GcsServer,
     veh: &mut FakeVehicle,
@@ -64,7 +95,7 @@ fn run(
     mut done: impl FnMut() -> bool,
 ) -> bool {
     let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_secs(5) {
+    while t0.elapsed() < HANG_GUARD {
         *now += 4_000;
         server.poll(*now, veh);
         std::thread::sleep(Duration::from_millis(1));
@@ -77,10 +108,9 @@ fn run(
 
 #[test]
 fn unsolicited_heartbeat_param_download_and_two_peers() {
-    let api_remote = client(14540 + INSTANCE);
-    let gcs_remote = client(14540 + INSTANCE + 1);
-    let mut server = GcsServer::new(config(), ParamStore::new(), ParamPersistence::disabled())
-        .expect("bind links");
+    let (cfg, api_remote, gcs_remote) = config();
+    let mut server =
+        GcsServer::new(cfg, ParamStore::new(), ParamPersistence::disabled()).expect("bind links");
     let mut veh = FakeVehicle::new();
     let mut now = 0;
     let sysid = (1 + INSTANCE) as u8;
@@ -100,7 +130,8 @@ fn unsolicited_heartbeat_param_download_and_two_peers() {
     // 2. PARAM_REQUEST_LIST from the API client: every parameter arrives.
     let n = ParamStore::new().len();
     let api_link = server.local_addr(1).unwrap();
-    assert_eq!(api_link, addr(14580 + INSTANCE));
+    assert_eq!(api_link.ip(), addr(0).ip());
+    assert_ne!(api_link.port(), 0, "bound to the port the OS chose");
     send(
         &api_remote,
         api_link,
@@ -163,20 +194,12 @@ fn unsolicited_heartbeat_param_download_and_two_peers() {
         server.poll(now, &mut veh);
     }
     assert!(server.peers(1).is_empty());
-    assert_eq!(server.remote_addr(1), Some(addr(14540 + INSTANCE)));
+    assert_eq!(
+        server.remote_addr(1),
+        Some(api_remote.local_addr().unwrap())
+    );
     let tx = server.tx_stats(1).unwrap();
     assert!(tx.datagrams > 0 && tx.errors == 0, "{tx:?}");
-}
-
-/// Instance `i`'s ports with the GCS remote moved to instance i+1's API remote (as [`config`]
-/// does), and the two remotes' sockets.
-fn config_for(i: u16) -> (LinkConfig, UdpSocket, UdpSocket) {
-    let mut cfg = LinkConfig::px4_sitl(i);
-    cfg.gcs = Some(UdpEndpoint {
-        bind: addr(18570 + i),
-        remote: addr(14540 + i + 1),
-    });
-    (cfg, client(14540 + i), client(14540 + i + 1))
 }
 
 /// Frames per datagram waiting on `s`.
@@ -193,26 +216,42 @@ fn frames_per_datagram(s: &UdpSocket) -> Vec<usize> {
 
 #[test]
 fn transmit_after_the_tick_reports_the_vehicle_as_the_tick_left_it() {
-    let (cfg, api_remote, _gcs_remote) = config_for(62);
+    let (cfg, api_remote, _gcs_remote) = config();
     let mut server =
         GcsServer::new(cfg, ParamStore::new(), ParamPersistence::disabled()).expect("bind");
     let mut veh = FakeVehicle::new();
     let mut now = 0;
     assert!(run(&mut server, &mut veh, &mut now, || !drain(&api_remote)
         .is_empty()));
-    std::thread::sleep(Duration::from_millis(20));
-    drain(&api_remote);
     // The vehicle loop: links in, the tick changes the vehicle (here: it arms), reply to the
     // simulator, links out. The HEARTBEAT that goes out on the change must show it now.
     now += 4_000;
     server.receive(now, &mut veh);
     veh.snap.armed = true;
     server.transmit(now, &mut veh);
-    std::thread::sleep(Duration::from_millis(20));
-    let armed = drain(&api_remote).into_iter().any(|(_, m)| {
-        matches!(m, MavMessage::HEARTBEAT(h)
-            if h.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
-    });
+    // No poll follows, so an armed HEARTBEAT can only have left in that one: read until it
+    // arrives (disarmed ones from earlier polls may still be queued). The read timeout only
+    // ends the wait when it never comes, which is the failure; no sleep decides the result.
+    api_remote.set_nonblocking(false).unwrap();
+    api_remote
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let mut buf = [0u8; 65_536];
+    let mut armed = false;
+    while !armed {
+        let Ok(n) = api_remote.recv(&mut buf) else {
+            break;
+        };
+        parse_datagram(&buf[..n], |r| {
+            if let Ok(f) = r
+                && let Ok(MavMessage::HEARTBEAT(h)) = f.decode()
+            {
+                armed |= h
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+            }
+        });
+    }
     assert!(
         armed,
         "the change made by the tick went out in the same poll"
@@ -221,7 +260,7 @@ fn transmit_after_the_tick_reports_the_vehicle_as_the_tick_left_it() {
 
 #[test]
 fn one_datagram_per_message_at_real_time_one_per_poll_when_unpaced() {
-    let (cfg, api_remote, _gcs_remote) = config_for(64);
+    let (cfg, api_remote, _gcs_remote) = config();
     let mut server =
         GcsServer::new(cfg, ParamStore::new(), ParamPersistence::disabled()).expect("bind");
     let mut veh = FakeVehicle::new();
@@ -238,17 +277,26 @@ fn one_datagram_per_message_at_real_time_one_per_poll_when_unpaced() {
         !paced.is_empty() && paced.iter().all(|&k| k == 1),
         "{paced:?}"
     );
-    // Unpaced: 4 ms of vehicle time per poll, polls back to back (hundreds of × real time).
+    // Unpaced: polls back to back, each advancing the vehicle clock by 4 ms plus 1000 × the
+    // wall time since the previous poll, so that every window the pace watch judges runs at
+    // ≥ 1000 × real time even when the scheduler takes the CPU away mid-window (a plain
+    // 4 ms per poll would read as "paced" across a long preemption). 150 ms of wall time, three
+    // windows, for the verdict to settle; longer on a loaded machine changes nothing.
+    let mut last = Instant::now();
+    let mut unpaced_poll = |server: &mut GcsServer, veh: &mut FakeVehicle, now: &mut u64| {
+        let wall = last.elapsed();
+        last = Instant::now();
+        *now += 4_000 + 1000 * wall.as_micros() as u64;
+        server.poll(*now, veh);
+    };
     let t1 = Instant::now();
     while t1.elapsed() < Duration::from_millis(150) {
-        now += 4_000;
-        server.poll(now, &mut veh);
+        unpaced_poll(&mut server, &mut veh, &mut now);
         frames_per_datagram(&api_remote);
     }
     let mut unpaced = Vec::new();
     for _ in 0..250 {
-        now += 4_000;
-        server.poll(now, &mut veh);
+        unpaced_poll(&mut server, &mut veh, &mut now);
         unpaced.extend(frames_per_datagram(&api_remote));
     }
     assert!(
