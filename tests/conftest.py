@@ -1,11 +1,13 @@
 """pytest fixtures: start `airball-sitl` and `airball-autopilot` on per-test instance ports.
 
-Each test gets its own instance number (1-9 cycling, or from AIRBALL_INSTANCE_BASE on so that
-two suites can run side by side on one machine; tests run one at a time), its own
-parameter file and log directory. Only the processes a fixture started are stopped, by PID.
-A failed test keeps its logs under `tests/logs/<test name>/`.
+Each test leases its own instance number (`harness/instances.py`): one whose six ports are
+unlocked by any other test run on the machine and free to bind right before the test starts,
+locked until it ends, and never the previous test's. The pool is instances 1-39 (without 10),
+or AIRBALL_INSTANCE_BASE..+8 when that is set. A stack whose binary finds a port taken anyway
+(an outside process bound it after the check) is started again on another instance. Each test
+also gets its own parameter file and log directory. Only the processes a fixture started are
+stopped, by PID. A failed test keeps its logs under `tests/logs/<test name>/`.
 """
-import itertools
 import os
 import shutil
 import sys
@@ -15,12 +17,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from harness import processes  # noqa: E402
+from harness.stack import Stack, lease_instance  # noqa: E402
 from harness.vehicle import Truth, Vehicle  # noqa: E402
 
 LOG_ROOT = Path(__file__).resolve().parent / "logs"
-_INSTANCE_BASE = int(os.environ.get("AIRBALL_INSTANCE_BASE", "1"))
-_instances = itertools.cycle(range(_INSTANCE_BASE, _INSTANCE_BASE + 9))
 
 
 @pytest.hookimpl(tryfirst=True, hookwrapper=True)
@@ -43,56 +43,23 @@ def test_dir(request):
 
 
 @pytest.fixture
-def ports():
-    return processes.Ports(next(_instances))
-
-
-class Stack:
-    """Both processes of one instance, restartable (for restart and fault tests)."""
-
-    def __init__(self, ports, test_dir, speed_factor="max", sim_args=(), ap_args=()):
-        self.ports = ports
-        self.dir = test_dir
-        self.speed_factor = speed_factor
-        self.sim_args = list(sim_args)
-        self.ap_args = list(ap_args)
-        self.params_file = test_dir / "params.toml"
-        self.sim = None
-        self.autopilot = None
-
-    def start_sim(self):
-        self.sim = processes.start(
-            "airball-sitl",
-            ["--instance", self.ports.instance, "--speed-factor", self.speed_factor,
-             *self.sim_args],
-            self.dir, ready_text="listening")
-        return self.sim
-
-    def start_autopilot(self):
-        self.autopilot = processes.start(
-            "airball-autopilot",
-            ["--instance", self.ports.instance, "--params", self.params_file,
-             "--gcs-remote", f"127.0.0.1:{self.ports.gcs_remote}", *self.ap_args],
-            self.dir, ready_text="airball-autopilot")
-        return self.autopilot
-
-    def start(self):
-        self.start_sim()
-        self.start_autopilot()
-        return self
-
-    def stop(self):
-        for p in (self.autopilot, self.sim):
-            if p is not None:
-                p.stop()
+def port_lease():
+    lease = lease_instance()
+    yield lease
+    lease.release()
 
 
 @pytest.fixture
-def stack_factory(ports, test_dir):
+def ports(port_lease):
+    return port_lease.ports
+
+
+@pytest.fixture
+def stack_factory(port_lease, test_dir):
     stacks = []
 
     def make(**kw):
-        s = Stack(ports, test_dir, **kw)
+        s = Stack(port_lease.ports, test_dir, lease=port_lease, **kw)
         stacks.append(s)
         return s
 

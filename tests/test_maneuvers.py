@@ -7,15 +7,16 @@ run's `log.csv` and re-checks every segment against the tolerances in the missio
 (ground truth vs reference, after each segment's settle time).
 """
 import csv
-import itertools
 import math
+import shutil
 import subprocess
 import tomllib
 from pathlib import Path
 
 import pytest
 
-from harness import processes
+from harness import instances, processes
+from harness.stack import lease_instance
 
 MANEUVERS = Path(__file__).resolve().parents[1] / "missions" / "maneuvers"
 # Maneuvers known not to meet their file's tolerance (README, Known limits): none today.
@@ -59,23 +60,49 @@ def check_log(log_path, mission):
     return segs, worst
 
 
-# Flight cards use their own instance pool (21-29) so they never meet the protocol tests' ports.
-_instances = itertools.cycle(range(21, 30))
+# The simulator's sensor-noise seed each card flies, chosen here rather than left to the
+# binary's default: the same seed gives the same noise draws, and a card's verdict is about that
+# seed. 7 is the seed of the in-process flight-quality table (README) for the thesis maneuvers;
+# the cards use it for every file.
+SEED = 7
+# Starts of `airball fly` that may each lose a port to an outside process before giving up.
+_FLY_ATTEMPTS = 4
+
+
+def fly(path, out, seed):
+    """`airball fly` on a leased instance (conftest: ports nobody else holds), its GCS link on
+    the instance's own 14450+i instead of QGroundControl's 14550; started again on another
+    instance when a port was taken after the lease's check. Returns the CompletedProcess."""
+    exe = processes.bin_dir() / "airball"
+    for attempt in range(_FLY_ATTEMPTS):
+        shutil.rmtree(out, ignore_errors=True)
+        lease = lease_instance()
+        try:
+            r = subprocess.run(
+                [str(exe), "fly", str(path), "--out", str(out),
+                 "--instance", str(lease.ports.instance), "--seed", str(seed),
+                 "--gcs-remote", f"127.0.0.1:{lease.ports.gcs_remote}", "--quiet"],
+                capture_output=True, text=True, timeout=600)   # hang guard only
+        finally:
+            lease.release()
+        if r.returncode == 0 or attempt + 1 == _FLY_ATTEMPTS \
+                or not instances.bind_failure(r.stdout + r.stderr + _logs(out)):
+            return r
+
+
+def _logs(out):
+    return "".join(p.read_text(errors="replace") for p in Path(out).glob("*.log")) \
+        if Path(out).is_dir() else ""
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in MANEUVERS.glob("*.toml")))
 def test_maneuver(name, test_dir):
-    instance = next(_instances)
     if name in KNOWN_LIMITS:
         pytest.xfail("known limit: flips about a horizontal arm axis (README)")
     path = MANEUVERS / f"{name}.toml"
     mission = tomllib.loads(path.read_text())
     out = test_dir / "run"
-    exe = processes.bin_dir() / "airball"
-    r = subprocess.run(
-        [str(exe), "fly", str(path), "--out", str(out), "--instance", str(instance),
-         "--quiet"],
-        capture_output=True, text=True, timeout=600)
+    r = fly(path, out, SEED)
     print(r.stdout[-3000:])
     assert r.returncode == 0, f"airball fly exited {r.returncode}:\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
     segs, worst = check_log(out / "log.csv", mission)

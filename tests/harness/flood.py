@@ -1,6 +1,6 @@
 """A fast MAVLink flooder, run as its own process by tests/test_flood.py:
 
-    python tests/harness/flood.py --ports 18571,14581 --rate 50000 --seconds 10 --target 2
+    python tests/harness/flood.py --ports 18571,14581 --rate 50000 --count 500000 --target 2
 
 Every frame is encoded before the clock starts (pymavlink, MAVLink 2) and the loop is a raw
 `sendto` per datagram, paced to `--rate` datagrams per second *per port*, round-robin over the
@@ -12,8 +12,10 @@ ports. The mix is what a broken or hostile neighbour on the link sends:
   vehicle a COMMAND_ACK UNSUPPORTED: ingress and egress work),
 - frames with a bad CRC, truncated frames and random bytes.
 
-Prints one JSON line: datagrams sent per port, elapsed wall time [s], achieved rate per port
-[datagrams/s], send errors.
+With `--count N` it stops once every port was sent N datagrams, however long that takes (the
+rate is then a ceiling the machine may not reach: the flood's size is fixed, its length is
+not); with `--seconds S` only, after S seconds of wall time. Prints one JSON line: datagrams
+sent per port, elapsed wall time [s], achieved rate per port [datagrams/s], send errors.
 """
 import argparse
 import json
@@ -63,7 +65,9 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--ports", required=True)
     ap.add_argument("--rate", type=float, default=50_000.0, help="datagrams/s per port")
-    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--seconds", type=float, default=None,
+                    help="stop after this wall time (default: 10 s without --count)")
+    ap.add_argument("--count", type=int, default=None, help="stop after N datagrams per port")
     ap.add_argument("--target", type=int, default=1, help="vehicle system id")
     ap.add_argument("--cpu", type=int, default=None, help="pin the flooder to this CPU")
     a = ap.parse_args()
@@ -86,13 +90,14 @@ def main():
     per_batch_s = batch / a.rate
     print(json.dumps({"ready": True}), flush=True)
     t0 = time.perf_counter()
-    end = t0 + a.seconds
+    seconds = a.seconds if a.seconds is not None else (None if a.count else 10.0)
+    end = t0 + seconds if seconds is not None else float("inf")
     k = 0
     n = len(pool)
     next_t = t0
     while True:
         now = time.perf_counter()
-        if now >= end:
+        if now >= end or (a.count is not None and min(sent) >= a.count):
             break
         if now < next_t:
             time.sleep(min(next_t - now, 0.002))
@@ -101,13 +106,17 @@ def main():
         k = k + batch if k + 2 * batch <= n else 0
         for j, s in enumerate(socks):
             st, d = s.sendto, dests[j]
+            part = chunk if a.count is None else chunk[:max(0, a.count - sent[j])]
+            done = 0
             try:
-                for f in chunk:
+                for f in part:
                     st(f, d)
-                sent[j] += len(chunk)
+                    done += 1
             except OSError:
-                # A full buffer or an ICMP error surfacing: count the batch as cut short.
+                # A full buffer or an ICMP error surfacing: the batch is cut short (with
+                # --count the rest goes out in later batches).
                 errors += 1
+            sent[j] += done
         next_t += per_batch_s
         # Never bank more than 50 ms of credit after a stall: the rate stays a rate.
         next_t = max(next_t, time.perf_counter() - 0.05)
