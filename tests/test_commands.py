@@ -41,10 +41,11 @@ def test_arm_disarm_acknowledged(stack, vehicle, truth):
     assert ack.result == M.MAV_RESULT_ACCEPTED
     assert (ack.get_srcSystem(), ack.get_srcComponent()) == (sysid, 1)
     assert (ack.target_system, ack.target_component) == (255, 190), "ACK not addressed to us"
-    # MAVSDK retries after 0.5 s (wall). In vehicle time the answer must come within a control
-    # tick (4 ms) plus link polling; 0.1 s of vehicle time is a generous bound.
-    assert t0 > 0 and vehicle.sim_time_s() - t0 <= 0.1, \
-        f"ACK after {vehicle.sim_time_s() - t0:.3f} s of vehicle time"
+    # How soon in vehicle time: the ACK leaves in the poll that handles the command
+    # (autopilot/tests/link_commands.rs checks that on a fake clock); measured from here it
+    # also holds this process's own delays × the speed factor, so it is printed, not judged.
+    assert t0 > 0
+    print(f"\nACK seen {vehicle.sim_time_s() - t0:.3f} s of vehicle time after the send")
     assert vehicle.wait_armed(True, timeout=5), "HEARTBEAT does not show SAFETY_ARMED"
 
     # MAVSDK's retry (same command, confirmation 1): acknowledged again, no state change.

@@ -251,13 +251,19 @@ def test_sim_killed_in_flight_and_restarted_flies_again(stack, vehicle, truth):
     moved = max(((n - rest[1]) ** 2 + (e - rest[2]) ** 2) ** 0.5 for _, n, e, _d in track)
     # The harness keeps the largest time_boot_ms it has seen; the new plant's clock started
     # again from zero, so forget the old one and read the vehicle's clock afresh.
+    # Bracket the autopilot's clock between two readings of the simulator's, so that how long
+    # this process takes between them (5 s of vehicle time per wall second here) cannot matter.
     v.time_boot_ms = 0
-    truth.wait()
+    sim_before = gcs.fresh_truth(truth).time_usec * 1e-6
     v.pump()
+    v.recv(timeout=5.0)   # one message sent after sim_before at least
+    sim_after = gcs.fresh_truth(truth).time_usec * 1e-6
     print(f"\nnew vehicle moved {moved:.3f} m in its first 3 s while disarmed; autopilot clock "
-          f"{v.sim_time_s():.2f} s vs simulator {track[-1][0]:.2f} s")
+          f"{v.sim_time_s():.2f} s, simulator {sim_before:.2f}–{sim_after:.2f} s")
     assert moved <= 0.01, f"the disarmed autopilot moved the new vehicle {moved:.2f} m"
-    assert abs(v.sim_time_s() - track[-1][0]) < 0.5, "autopilot clock not the new simulator's"
+    # Telemetry trails the simulator by its interval (ATTITUDE at 100 Hz, a few frames).
+    assert sim_before - 0.5 <= v.sim_time_s() <= sim_after + 0.05, \
+        "autopilot clock not the new simulator's"
     w = Watch(v, truth)
     w.run_for(2.0)
     assert not any(armed for _, armed, _ in w.heartbeats), "armed after the plant was replaced"

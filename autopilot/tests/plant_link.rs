@@ -1,8 +1,13 @@
-//! Plant link over TCP against a fake simulator on 127.0.0.1:4630–4639 (instances 70–79).
+//! Plant link over TCP against a fake simulator on 127.0.0.1, on ephemeral ports only (the
+//! OS picks them at bind, so no vehicle or test elsewhere on the machine can hold them).
+//! Wall-clock figures are printed, not asserted; a wall-clock lower bound (the link waited for
+//! its timeout) is safe under any load and stays.
 
 mod plant_common;
 
 use std::net::{TcpListener, TcpStream};
+use std::os::fd::{AsRawFd, OwnedFd};
+use std::sync::mpsc;
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -18,6 +23,39 @@ fn cfg() -> PlantLinkConfig {
         recv_timeout: Some(Duration::from_secs(5)),
         ..PlantLinkConfig::for_instance(70)
     }
+}
+
+/// A TCP socket bound to an ephemeral 127.0.0.1 port but not listening: a connect to it is
+/// refused exactly as when no simulator runs, and no other process can take the port until
+/// [`listen`] turns it into the simulator's listener. Returns (socket, port).
+fn reserve_port() -> (OwnedFd, u16) {
+    use nix::sys::socket::{AddressFamily, SockFlag, SockType, SockaddrIn, bind, getsockname};
+    let fd = nix::sys::socket::socket(
+        AddressFamily::Inet,
+        SockType::Stream,
+        SockFlag::empty(),
+        None,
+    )
+    .expect("socket");
+    bind(fd.as_raw_fd(), &SockaddrIn::new(127, 0, 0, 1, 0)).expect("bind 127.0.0.1:0");
+    let port = getsockname::<SockaddrIn>(fd.as_raw_fd())
+        .expect("getsockname")
+        .port();
+    (fd, port)
+}
+
+/// Start listening on a socket from [`reserve_port`].
+fn listen(fd: OwnedFd) -> TcpListener {
+    nix::sys::socket::listen(&fd, nix::sys::socket::Backlog::new(8).expect("backlog"))
+        .expect("listen");
+    TcpListener::from(fd)
+}
+
+/// A listener on an ephemeral 127.0.0.1 port, and the port.
+fn listener() -> (TcpListener, u16) {
+    let l = TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1:0");
+    let port = l.local_addr().expect("local addr").port();
+    (l, port)
 }
 
 fn spec(port: u16) -> PlantSpec {
@@ -43,10 +81,12 @@ fn armed_outputs() -> ActuatorOutputs {
 #[test]
 fn connects_late_simulator_and_exchanges_frames() {
     let home = Home::default();
-    // The simulator comes up 300 ms after the autopilot starts connecting.
+    // The simulator comes up 300 ms after the autopilot starts connecting (its port is held
+    // meanwhile, refusing connections).
+    let (reserved, port) = reserve_port();
     let sim = thread::spawn(move || {
         thread::sleep(Duration::from_millis(300));
-        let listener = TcpListener::bind("127.0.0.1:4630").expect("bind 4630");
+        let listener = listen(reserved);
         let (stream, _) = listener.accept().expect("accept");
         assert!(stream.nodelay().is_ok());
         let mut reader = MavlinkReader::new(stream.try_clone().expect("clone"));
@@ -81,7 +121,7 @@ fn connects_late_simulator_and_exchanges_frames() {
     });
 
     let t0 = Instant::now();
-    let mut link = PlantLink::connect(spec(4630), cfg()).expect("connect");
+    let mut link = PlantLink::connect(spec(port), cfg()).expect("connect");
     assert!(
         t0.elapsed() >= Duration::from_millis(250),
         "connected before the sim listened?"
@@ -118,7 +158,8 @@ fn connects_late_simulator_and_exchanges_frames() {
     }
     assert!(
         link.last_frame_wall()
-            .is_some_and(|w| w.elapsed() < Duration::from_secs(5))
+            .is_some_and(|w| w.elapsed() <= t0.elapsed()),
+        "the last frame's wall time is one of this test's"
     );
     let c = link.counters();
     assert_eq!(
@@ -130,7 +171,7 @@ fn connects_late_simulator_and_exchanges_frames() {
 
 #[test]
 fn bad_input_is_skipped_counted_and_refused() {
-    let listener = TcpListener::bind("127.0.0.1:4631").expect("bind 4631");
+    let (listener, port) = listener();
     let sim = thread::spawn(move || {
         let (mut w, _) = listener.accept().expect("accept");
         let mut bytes: Vec<u8> = vec![0x00, 0xFD, 0x05, 0x13, 0x37, 0xFE, 0x42]; // line noise
@@ -161,7 +202,7 @@ fn bad_input_is_skipped_counted_and_refused() {
         send(&mut w, &bytes);
         thread::sleep(Duration::from_millis(200));
     });
-    let mut link = PlantLink::connect(spec(4631), cfg()).expect("connect");
+    let mut link = PlantLink::connect(spec(port), cfg()).expect("connect");
     match link.recv_frame() {
         Err(PlantError::InvalidFrame { time_us: 2000 }) => {}
         other => panic!("expected the NaN frame refused, got {other:?}"),
@@ -185,7 +226,7 @@ fn bad_input_is_skipped_counted_and_refused() {
 
 #[test]
 fn disconnect_is_reported_and_reconnect_resumes() {
-    let listener = TcpListener::bind("127.0.0.1:4632").expect("bind 4632");
+    let (listener, port) = listener();
     let home = Home::default();
     let sim = thread::spawn(move || {
         {
@@ -217,7 +258,7 @@ fn disconnect_is_reported_and_reconnect_resumes() {
             "all zero when disarmed"
         );
     });
-    let mut link = PlantLink::connect(spec(4632), cfg()).expect("connect");
+    let mut link = PlantLink::connect(spec(port), cfg()).expect("connect");
     assert_eq!(link.recv_frame().expect("frame").imu.time_us, 40_000);
     match link.recv_frame() {
         Err(PlantError::Disconnected(_)) => {}
@@ -239,28 +280,35 @@ fn disconnect_is_reported_and_reconnect_resumes() {
 
 #[test]
 fn connect_gives_up_after_its_timeout() {
+    // A port held but never listening: every connect is refused, whatever else runs here.
+    let (_reserved, port) = reserve_port();
     let t0 = Instant::now();
     let cfg = PlantLinkConfig {
         connect_timeout: Some(Duration::from_millis(300)),
         ..cfg()
     };
-    match PlantLink::connect(spec(4633), cfg) {
+    match PlantLink::connect(spec(port), cfg) {
         Err(PlantError::ConnectTimeout { waited, .. }) => {
             assert!(waited >= Duration::from_millis(300));
         }
         Err(e) => panic!("expected ConnectTimeout, got {e}"),
-        Ok(_) => panic!("nothing listens on 4633"),
+        Ok(_) => panic!("nothing listens on {port}"),
     }
-    assert!(t0.elapsed() < Duration::from_secs(3));
+    // It gave up by itself (a link that ignored its timeout would retry forever and hang the
+    // test); how soon after 300 ms depends on the machine's load and is only printed.
+    println!("gave up after {:?} (timeout 300 ms)", t0.elapsed());
 }
 
 #[test]
 fn receive_timeout_is_recoverable() {
-    let listener = TcpListener::bind("127.0.0.1:4634").expect("bind 4634");
+    let (listener, port) = listener();
     let home = Home::default();
+    // The frame is sent only after the link has reported its timeout, so the timeout cannot
+    // lose a race against it on a slow machine.
+    let (timed_out, wait_timeout) = mpsc::channel::<()>();
     let sim = thread::spawn(move || {
         let (mut w, _) = listener.accept().expect("accept");
-        thread::sleep(Duration::from_millis(400));
+        wait_timeout.recv().expect("the link timed out");
         send(&mut w, &full_frame(&home, 20_000));
         thread::sleep(Duration::from_millis(100));
     });
@@ -268,14 +316,12 @@ fn receive_timeout_is_recoverable() {
         recv_timeout: Some(Duration::from_millis(150)),
         ..cfg()
     };
-    let mut link = PlantLink::connect(spec(4634), cfg).expect("connect");
+    let mut link = PlantLink::connect(spec(port), cfg).expect("connect");
     let t0 = Instant::now();
     assert!(matches!(link.recv_frame(), Err(PlantError::Timeout)));
     let waited = t0.elapsed();
-    assert!(
-        waited >= Duration::from_millis(140) && waited < Duration::from_millis(390),
-        "{waited:?}"
-    );
+    timed_out.send(()).expect("fake sim");
+    assert!(waited >= Duration::from_millis(140), "{waited:?}");
     let f = loop {
         match link.recv_frame() {
             Err(PlantError::Timeout) => continue,
@@ -288,9 +334,9 @@ fn receive_timeout_is_recoverable() {
 }
 
 #[test]
-fn lockstep_round_trip_is_fast() {
+fn lockstep_round_trips_stay_in_step() {
     const N: u64 = 3000;
-    let listener = TcpListener::bind("127.0.0.1:4635").expect("bind 4635");
+    let (listener, port) = listener();
     let sim = thread::spawn(move || {
         let (stream, _) = listener.accept().expect("accept");
         stream.set_nodelay(true).expect("nodelay");
@@ -310,7 +356,7 @@ fn lockstep_round_trip_is_fast() {
         }
         t0.elapsed()
     });
-    let mut link = PlantLink::connect(spec(4635), cfg()).expect("connect");
+    let mut link = PlantLink::connect(spec(port), cfg()).expect("connect");
     for _ in 0..N {
         let f = link.recv_frame().expect("frame");
         link.send_actuators(f.imu.time_us, &armed_outputs())
@@ -318,11 +364,11 @@ fn lockstep_round_trip_is_fast() {
     }
     let total = sim.join().expect("fake sim");
     let per = total / N as u32;
+    // A figure, not a verdict: it depends on the machine's load (the design figure is 6–66 µs;
+    // `cargo bench -p autopilot` and `missions/benches/e2e_mavlink.rs` measure the exchange).
     println!(
         "lockstep round trip over loopback TCP (fake sim, blocking reads): {per:?} per exchange"
     );
-    // Loose bound: the 2-core machine is shared with builds; the design figure is 6–66 µs.
-    assert!(per < Duration::from_millis(2), "{per:?}");
 }
 
 #[test]

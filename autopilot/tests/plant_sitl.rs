@@ -1,6 +1,6 @@
 //! The plant link and the estimator against the real simulator server (in-process thread) on
-//! 127.0.0.1:4636 (instance 76), unpaced lockstep, compared with the server's ground truth
-//! (HIL_STATE_QUATERNION, requested through the link).
+//! an ephemeral 127.0.0.1 port (nothing else on the machine can hold it), unpaced lockstep,
+//! compared with the server's ground truth (HIL_STATE_QUATERNION, requested through the link).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -29,9 +29,11 @@ fn lockstep_with_the_simulator_and_estimate_matches_truth() {
         speed: Speed::Max,
         truth: None,
         quiet: true,
+        bind: ([127, 0, 0, 1], 0).into(),
         ..ServerConfig::for_instance(76)
     };
-    let mut server = Server::bind(cfg, sim).expect("bind 4636");
+    let mut server = Server::bind(cfg, sim).expect("bind 127.0.0.1:0");
+    let port = server.local_addr().expect("server address").port();
     let stop = Arc::new(AtomicBool::new(false));
     let stop_srv = Arc::clone(&stop);
     let srv = std::thread::spawn(move || server.run(&stop_srv));
@@ -43,7 +45,8 @@ fn lockstep_with_the_simulator_and_estimate_matches_truth() {
         recv_timeout: Some(Duration::from_secs(5)),
         ..PlantLinkConfig::for_instance(76)
     };
-    let mut link = PlantLink::connect(PlantSpec::default_sim(76), link_cfg).expect("connect");
+    let spec = PlantSpec::parse(&format!("tcp:127.0.0.1:{port}")).expect("spec");
+    let mut link = PlantLink::connect(spec, link_cfg).expect("connect");
     let mut est = Estimator::new(EstimatorConfig::default());
     let (mut n_cmp, mut worst_att_deg, mut worst_pos_mm) = (0, 0.0f64, 0.0f64);
     let mut last_time = 0;

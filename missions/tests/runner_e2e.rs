@@ -1,4 +1,5 @@
-//! `airball fly` end to end with the real `airball-sitl` and `airball-autopilot` (instance 85).
+//! `airball fly` end to end with the real `airball-sitl` and `airball-autopilot`, each test on
+//! an instance leased with all its ports free (`missions::runner::ports::PortLease`).
 //!
 //! The binaries are looked up next to the `airball` binary under test (`target/<profile>/`):
 //! `cargo test --workspace` builds them; for this crate alone run
@@ -10,9 +11,21 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use missions::report::read_log;
+use missions::runner::ports::{PortLease, Ports, lease_pool};
 use missions::runner::tlog::parse_tlog;
 
 const AIRBALL: &str = env!("CARGO_BIN_EXE_airball");
+
+/// A leased instance (ports no other test run holds and nothing else has bound), held until
+/// the returned lease drops.
+fn lease() -> PortLease {
+    Ports::lease(lease_pool(), &[]).expect("an instance with all its ports free")
+}
+
+/// The lease's own GCS port (14450+i), so no ground station on 14550 hears the test.
+fn gcs_remote(lease: &PortLease) -> String {
+    format!("127.0.0.1:{}", lease.ports.gcs_isolated())
+}
 
 fn binaries() -> PathBuf {
     let dir = Path::new(AIRBALL).parent().unwrap().to_path_buf();
@@ -29,6 +42,8 @@ fn binaries() -> PathBuf {
 #[test]
 fn fly_hover_through_both_processes_passes_and_writes_the_run_directory() {
     let bin = binaries();
+    let lease = lease();
+    let (instance, gcs) = (lease.ports.instance.to_string(), gcs_remote(&lease));
     let out = std::env::temp_dir().join(format!("airball-e2e-hover-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/maneuvers/hover.toml");
@@ -37,7 +52,7 @@ fn fly_hover_through_both_processes_passes_and_writes_the_run_directory() {
             "fly",
             mission,
             "--instance",
-            "85",
+            &instance,
             "--speed-factor",
             "10",
             "--seed",
@@ -45,7 +60,7 @@ fn fly_hover_through_both_processes_passes_and_writes_the_run_directory() {
             "--quiet",
         ])
         // The GCS link to a port of its own, so no ground station on 14550 hears the test.
-        .args(["--gcs-remote", "127.0.0.1:14535", "--out"])
+        .args(["--gcs-remote", &gcs, "--out"])
         .arg(&out)
         .env("AIRBALL_BIN_DIR", &bin)
         .output()
@@ -114,12 +129,21 @@ fn a_runner_killed_with_sigkill_takes_its_simulator_and_autopilot_with_it() {
     use nix::sys::signal::{Signal, kill};
     use nix::unistd::Pid;
     let bin = binaries();
+    let lease = lease();
+    let (instance, gcs) = (lease.ports.instance.to_string(), gcs_remote(&lease));
     let out = std::env::temp_dir().join(format!("airball-e2e-sigkill-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/maneuvers/hover.toml");
     let mut runner = Command::new(AIRBALL)
-        .args(["fly", mission, "--instance", "77", "--speed-factor", "1"])
-        .args(["--quiet", "--gcs-remote", "127.0.0.1:14527", "--out"])
+        .args([
+            "fly",
+            mission,
+            "--instance",
+            &instance,
+            "--speed-factor",
+            "1",
+        ])
+        .args(["--quiet", "--gcs-remote", &gcs, "--out"])
         .arg(&out)
         .env("AIRBALL_BIN_DIR", &bin)
         .stdout(std::process::Stdio::null())

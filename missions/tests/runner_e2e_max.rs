@@ -1,4 +1,4 @@
-//! `airball fly` at `--speed-factor max` through the simulator's sim-time gate (instance 78):
+//! `airball fly` at `--speed-factor max` through the simulator's sim-time gate (on a leased instance):
 //! the short version of `benches/e2e_mavlink.rs`. It asserts the flight and the bookkeeping
 //! the benchmark reads, nothing about speed (that depends on the machine).
 //!
@@ -10,6 +10,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+
+use missions::runner::ports::{Ports, lease_pool};
 
 const AIRBALL: &str = env!("CARGO_BIN_EXE_airball");
 
@@ -28,6 +30,10 @@ fn binaries() -> PathBuf {
 #[test]
 fn a_maneuver_at_max_speed_passes_through_the_gate_and_reports_the_exchange() {
     let bin = binaries();
+    // An instance leased with all its ports free, held for the test.
+    let lease = Ports::lease(lease_pool(), &[]).expect("an instance with all its ports free");
+    let instance = lease.ports.instance.to_string();
+    let gcs = format!("127.0.0.1:{}", lease.ports.gcs_isolated());
     let out = std::env::temp_dir().join(format!("airball-e2e-max-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let mission = concat!(
@@ -35,15 +41,15 @@ fn a_maneuver_at_max_speed_passes_through_the_gate_and_reports_the_exchange() {
         "/maneuvers/translate_and_roll.toml"
     );
     let o = Command::new(AIRBALL)
-        .args(["fly", mission, "--instance", "78", "--speed-factor", "max"])
         .args([
-            "--seed",
-            "2",
-            "--quiet",
-            "--gcs-remote",
-            "127.0.0.1:14528",
-            "--out",
+            "fly",
+            mission,
+            "--instance",
+            &instance,
+            "--speed-factor",
+            "max",
         ])
+        .args(["--seed", "2", "--quiet", "--gcs-remote", &gcs, "--out"])
         .arg(&out)
         .env("AIRBALL_BIN_DIR", &bin)
         .output()

@@ -103,7 +103,9 @@ struct Fake {
 }
 
 impl Fake {
-    fn new(cfg: FakeConfig) -> Self {
+    /// A fake vehicle of `cfg.instance`'s system id sending to the runner's sockets at `gcs`
+    /// (API link) and `truth_dst` (ground truth).
+    fn new(cfg: FakeConfig, gcs: SocketAddr, truth_dst: SocketAddr) -> Self {
         let ports = Ports::new(cfg.instance);
         let api = UdpSocket::bind("127.0.0.1:0").unwrap();
         api.set_nonblocking(true).unwrap();
@@ -111,8 +113,8 @@ impl Fake {
             cfg,
             api,
             truth: UdpSocket::bind("127.0.0.1:0").unwrap(),
-            gcs: ports.api_listen_addr(),
-            truth_dst: ports.truth_listen_addr(),
+            gcs,
+            truth_dst,
             enc: Encoder::new(ports.system_id(), 1),
             truth_enc: Encoder::new(1, 200),
             sim_us: 0,
@@ -374,10 +376,14 @@ impl Fake {
     }
 }
 
-fn start_fake(cfg: FakeConfig) -> (Arc<AtomicBool>, JoinHandle<FakeLog>) {
+fn start_fake(cfg: FakeConfig, links: &Links) -> (Arc<AtomicBool>, JoinHandle<FakeLog>) {
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
-    let fake = Fake::new(cfg);
+    let fake = Fake::new(
+        cfg,
+        links.api_local_addr().unwrap(),
+        links.truth_local_addr().unwrap(),
+    );
     (stop, std::thread::spawn(move || fake.run(s)))
 }
 
@@ -388,13 +394,14 @@ fn fly(
     dir: &std::path::Path,
 ) -> (FlightOutcome, FakeLog) {
     let ports = Ports::new(cfg.instance);
-    let links = Links::open(
-        ports.api_listen_addr(),
-        ports.api_vehicle_addr(),
-        ports.truth_listen_addr(),
-    )
-    .unwrap();
-    let (stop, fake) = start_fake(cfg);
+    // The runner's sockets on ephemeral ports (the instance only gives the system id): no
+    // other run or vehicle on the machine can hold them. The vehicle's API address is learned
+    // from the fake's first datagram, as from a real autopilot's; until then the runner sends
+    // to a socket of ours rather than to 14580+i, which another vehicle may hold.
+    let any = std::net::SocketAddr::from(([127, 0, 0, 1], 0));
+    let before_learning = UdpSocket::bind(any).unwrap();
+    let links = Links::open(any, before_learning.local_addr().unwrap(), any).unwrap();
+    let (stop, fake) = start_fake(cfg, &links);
     let mut fc = FlightConfig::new(ports.system_id());
     fc.connect_timeout_wall_s = 10.0;
     tune(&mut fc);

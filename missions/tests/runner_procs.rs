@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use missions::Mission;
 use missions::report::{LogRow, LogSample, LogWriter};
+use missions::runner::ports::{Ports, lease_pool};
 use missions::runner::procs::{ChildProcess, ProcessGroup};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
@@ -144,8 +145,11 @@ fn ctrl_c_stops_fly_and_both_children() {
     let bin = fake_bin_dir(&dir, "exec sleep 60");
     let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/maneuvers/hover.toml");
     let out = dir.join("run");
+    // `airball fly` binds the instance's API and truth ports itself: a leased instance.
+    let lease = Ports::lease(lease_pool(), &[]).expect("an instance with all its ports free");
+    let instance = lease.ports.instance.to_string();
     let child = Command::new(AIRBALL)
-        .args(["fly", mission, "--instance", "86", "--out"])
+        .args(["fly", mission, "--instance", &instance, "--out"])
         .arg(&out)
         .env("AIRBALL_BIN_DIR", &bin)
         .stdin(Stdio::null())
@@ -184,7 +188,7 @@ fn ctrl_c_stops_fly_and_both_children() {
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(run["error"], "interrupted");
-    assert_eq!(run["instance"], 86);
+    assert_eq!(run["instance"], lease.ports.instance);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -193,8 +197,10 @@ fn a_dying_autopilot_ends_fly_with_its_log_and_stops_the_simulator() {
     let dir = temp_dir("dies");
     let bin = fake_bin_dir(&dir, "sleep 1; echo 'panic: estimator diverged'; exit 101");
     let mission = concat!(env!("CARGO_MANIFEST_DIR"), "/maneuvers/hover.toml");
+    let lease = Ports::lease(lease_pool(), &[]).expect("an instance with all its ports free");
+    let instance = lease.ports.instance.to_string();
     let output = Command::new(AIRBALL)
-        .args(["fly", mission, "--instance", "87", "--quiet", "--out"])
+        .args(["fly", mission, "--instance", &instance, "--quiet", "--out"])
         .arg(dir.join("run"))
         .env("AIRBALL_BIN_DIR", &bin)
         .output()

@@ -48,8 +48,9 @@ fn exchanges_in(out: &str) -> Option<u64> {
     field.strip_suffix(" exchanges")?.parse().ok()
 }
 
-fn exchange_then_signal(instance: u16, sig: &str) {
-    let mut p = SitlProcess::spawn(instance, &["--speed-factor", "max", "--quiet"]);
+fn exchange_then_signal(sig: &str) {
+    let mut p = SitlProcess::spawn(&["--speed-factor", "max", "--quiet"]);
+    let instance = p.instance;
     assert!(p.startup_line.contains(&format!(
         "instance {instance} listening on tcp://127.0.0.1:{}",
         p.port
@@ -78,10 +79,10 @@ fn exchange_then_signal(instance: u16, sig: &str) {
 
 #[test]
 fn sigint_exits_cleanly_with_a_summary() {
-    exchange_then_signal(57, "INT");
+    exchange_then_signal("INT");
 }
 
 #[test]
 fn sigterm_exits_cleanly_with_a_summary() {
-    exchange_then_signal(58, "TERM");
+    exchange_then_signal("TERM");
 }

@@ -5,7 +5,7 @@ mod lockstep_support;
 use std::net::UdpSocket;
 use std::time::Duration;
 
-use lockstep_support::{Client, InProcess, controls_msg, enter_lockstep, truth_addr};
+use lockstep_support::{Client, InProcess, controls_msg, enter_lockstep};
 use mavlink_ext::airball::{COMMAND_LONG_DATA, MavCmd, MavMessage, MavResult};
 use sitl::airframe::Airframe;
 use sitl::server::codec::{FrameParser, FrameWriter, STX_V2};
@@ -313,7 +313,8 @@ fn set_message_interval_streams_hil_state_quaternion() {
 
 #[test]
 fn ground_truth_udp_at_50_hz_of_sim_time() {
-    let rx = UdpSocket::bind(truth_addr(55)).unwrap();
+    let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let truth_to = rx.local_addr().unwrap();
     rx.set_read_timeout(Some(Duration::from_millis(500)))
         .unwrap();
     // Read concurrently so that no datagram is lost to a full socket buffer.
@@ -331,7 +332,12 @@ fn ground_truth_udp_at_50_hz_of_sim_time() {
     });
     // 10× rather than unpaced: the reader thread then never has to drain a burst larger than
     // the socket buffer, even on a loaded machine.
-    let server = InProcess::start(55, |c| c.speed = Speed::Factor(10.0));
+    let server = InProcess::start(55, |c| {
+        c.speed = Speed::Factor(10.0);
+        if let Some(t) = c.truth.as_mut() {
+            t.addr = truth_to;
+        }
+    });
     let mut c = Client::connect(server.port);
     let mut f = enter_lockstep(&mut c, 1);
     let t0 = f.time_us();

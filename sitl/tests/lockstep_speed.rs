@@ -48,7 +48,7 @@ fn real_time_factor_at_max_speed() {
             "--spin-us",
             spin,
         ];
-        let mut p = SitlProcess::spawn(59, &args);
+        let mut p = SitlProcess::spawn(&args);
         for spin_client in [false, true] {
             let mut c = Client::connect(p.port);
             c.spin = if spin_client {

@@ -212,16 +212,19 @@ mod tests {
 
     #[test]
     fn a_poll_reads_at_most_its_budget_and_reports_what_is_left() {
-        // Ports of this helper's test instance 49 (127.0.0.1 only).
-        let ep = UdpEndpoint {
-            bind: "127.0.0.1:18619".parse().unwrap(),
-            remote: "127.0.0.1:14499".parse().unwrap(),
-        };
-        let mut link = UdpLink::bind(ep).unwrap();
-        let tx = UdpSocket::bind("127.0.0.1:14589").unwrap();
+        // Ephemeral 127.0.0.1 ports only (nothing else on the machine can hold them); the
+        // default remote is a socket of ours.
+        let remote = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut link = UdpLink::bind(UdpEndpoint {
+            bind: "127.0.0.1:0".parse().unwrap(),
+            remote: remote.local_addr().unwrap(),
+        })
+        .unwrap();
+        let to = link.local_addr().unwrap();
+        let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         // 150 tiny datagrams fit the default socket buffer (~256 do).
         for i in 0..150u16 {
-            tx.send_to(&i.to_le_bytes(), ep.bind).unwrap();
+            tx.send_to(&i.to_le_bytes(), to).unwrap();
         }
         let budget = RxBudget {
             max_datagrams: 100,
@@ -253,7 +256,7 @@ mod tests {
         );
         // The time budget: a handler that takes 2 ms per datagram gets one datagram in 1 ms.
         for i in 0..5u16 {
-            tx.send_to(&i.to_le_bytes(), ep.bind).unwrap();
+            tx.send_to(&i.to_le_bytes(), to).unwrap();
         }
         let slow = RxBudget {
             max_datagrams: 1000,

@@ -89,6 +89,11 @@ impl Links {
         self.api.local_addr()
     }
 
+    /// Local address of the ground-truth socket.
+    pub fn truth_local_addr(&self) -> io::Result<SocketAddr> {
+        self.truth.local_addr()
+    }
+
     /// Where API frames go now.
     pub fn api_remote(&self) -> SocketAddr {
         self.api_remote.get()

@@ -79,3 +79,104 @@ impl Ports {
         u8::try_from(1 + self.instance).unwrap_or(u8::MAX)
     }
 }
+
+/// Instances whose port ranges do not overlap each other (API remotes 14541–14579, API links
+/// 14581–14619) and whose API remote is not QGroundControl's 14550 (instance 10); instance 0 is
+/// left to a vehicle started by hand. The Python harness (`tests/harness/instances.py`) leases
+/// from the same pool through the same lock files.
+pub fn lease_pool() -> impl Iterator<Item = u16> {
+    (1..=39).filter(|&i| i != 10)
+}
+
+/// The ports of one instance held for a test: an exclusive lock on one file per port (shared
+/// with the Python harness, so a cargo test and a pytest run on one machine never pick the same
+/// port) plus a check that every port could be bound on 127.0.0.1 right before. Dropping the
+/// lease releases the locks. A process that does not use the locks may still bind a port after
+/// the check; callers retry on another lease when a binary reports "Address already in use"
+/// ([`bind_failure`]).
+#[derive(Debug)]
+pub struct PortLease {
+    /// The leased instance's ports.
+    pub ports: Ports,
+    _locks: Vec<std::fs::File>,
+}
+
+impl Ports {
+    /// Every port of the instance with whether it is TCP (the simulator's) or UDP.
+    pub fn all(&self) -> [(u16, bool); 6] {
+        [
+            (self.sim_tcp(), true),
+            (self.truth_udp(), false),
+            (self.api_local(), false),
+            (self.api_remote(), false),
+            (self.gcs_local(), false),
+            (self.gcs_isolated(), false),
+        ]
+    }
+
+    /// Lease the first instance of `pool` (tried from a start that differs per process, and
+    /// with `avoid` last) whose ports are unlocked and free; `None` when there is none.
+    pub fn lease(pool: impl IntoIterator<Item = u16>, avoid: &[u16]) -> Option<PortLease> {
+        let pool: Vec<u16> = pool.into_iter().collect();
+        if pool.is_empty() {
+            return None;
+        }
+        let start = std::process::id() as usize % pool.len();
+        let mut order: Vec<u16> = pool[start..]
+            .iter()
+            .chain(&pool[..start])
+            .copied()
+            .collect();
+        order.sort_by_key(|i| avoid.contains(i));
+        order.into_iter().find_map(try_lease)
+    }
+}
+
+/// Where the lock files live: a per-user directory under the temp directory (as
+/// `tests/harness/instances.py` computes it).
+pub fn lock_dir() -> std::path::PathBuf {
+    use std::os::unix::fs::MetadataExt;
+    let uid = std::fs::metadata("/proc/self").map_or(0, |m| m.uid());
+    std::env::temp_dir().join(format!("airball-port-locks-{uid}"))
+}
+
+fn try_lease(instance: u16) -> Option<PortLease> {
+    let ports = Ports::new(instance);
+    let dir = lock_dir();
+    std::fs::create_dir_all(&dir).ok()?;
+    let mut locks = Vec::new();
+    for (port, tcp) in ports.all() {
+        let f = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .read(true)
+            .write(true)
+            .open(dir.join(format!("{port}.lock")))
+            .ok()?;
+        f.try_lock().ok()?;
+        if !port_free(port, tcp) {
+            return None;
+        }
+        locks.push(f);
+    }
+    Some(PortLease {
+        ports,
+        _locks: locks,
+    })
+}
+
+/// Whether `port` can be bound on 127.0.0.1 now (TCP as `TcpListener` binds, with
+/// SO_REUSEADDR; UDP without, so that a pymavlink `udpin` socket counts as taken).
+pub fn port_free(port: u16, tcp: bool) -> bool {
+    let addr = localhost(port);
+    if tcp {
+        std::net::TcpListener::bind(addr).is_ok()
+    } else {
+        std::net::UdpSocket::bind(addr).is_ok()
+    }
+}
+
+/// Whether a process's output says a port was taken (EADDRINUSE).
+pub fn bind_failure(output: &str) -> bool {
+    output.contains("Address already in use") || output.contains("os error 98")
+}

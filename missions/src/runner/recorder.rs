@@ -206,15 +206,20 @@ mod tests {
     #[test]
     fn rows_reach_the_file_once_the_interval_is_due_without_a_caller_flush() {
         let path = scratch("interval");
+        let t0 = std::time::Instant::now();
         let mut log = RunLog::create(&path)
             .expect("create")
             .with_flush_interval(Duration::from_millis(30));
         log.push(row(0.0)).expect("push");
-        assert_eq!(
-            std::fs::metadata(&path).expect("stat").len(),
-            0,
-            "flushed early"
-        );
+        // Only judged when the push really came inside the interval (a preempted test thread
+        // may reach it late, and then a flush is right).
+        if t0.elapsed() < Duration::from_millis(30) {
+            assert_eq!(
+                std::fs::metadata(&path).expect("stat").len(),
+                0,
+                "flushed early"
+            );
+        }
         std::thread::sleep(Duration::from_millis(40));
         log.push(row(0.02)).expect("push");
         // Read while the log is still open, as after a kill: both rows, whole.

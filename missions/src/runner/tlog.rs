@@ -176,9 +176,14 @@ mod tests {
     #[test]
     fn records_reach_the_file_once_the_interval_is_due() {
         let out = Shared::default();
+        let t0 = std::time::Instant::now();
         let mut w = TlogWriter::new(out.clone()).with_flush_interval(Duration::from_millis(30));
         w.write(1, &FRAME).expect("write");
-        assert!(out.0.borrow().is_empty(), "flushed before the interval");
+        // Only judged when the write really came inside the interval (a preempted test thread
+        // may reach it late, and then a flush is right).
+        if t0.elapsed() < Duration::from_millis(30) {
+            assert!(out.0.borrow().is_empty(), "flushed before the interval");
+        }
         std::thread::sleep(Duration::from_millis(40));
         w.write(2, &FRAME).expect("write");
         // Both records, whole: the flush comes after a complete record.

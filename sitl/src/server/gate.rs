@@ -339,17 +339,21 @@ mod tests {
         st.send_to(&encode_allow(1, 0), from).unwrap();
         std::thread::sleep(Duration::from_millis(20));
         drop(st);
-        // The hold's status after the escape is refused: the gate opens for good.
-        let t = Instant::now();
+        // The hold's status after the escape is refused: the gate opens for good. One hold,
+        // one escape; afterwards no frame waits (counted by the gate, not timed on the wall
+        // clock, so a loaded machine cannot fail it).
         assert!(g.wait_for(4000));
-        assert!(t.elapsed() < GATE_ESCAPE + Duration::from_millis(200));
+        assert_eq!((g.stats().holds, g.stats().escapes), (1, 1));
         std::thread::sleep(Duration::from_millis(20));
         assert!(!g.wait_for(8000));
         assert!(g.stats().station_gone);
-        let t = Instant::now();
         for k in 3..100 {
             assert!(!g.wait_for(k * 4000));
         }
-        assert!(t.elapsed() < Duration::from_millis(100));
+        assert_eq!(
+            (g.stats().holds, g.stats().escapes),
+            (1, 1),
+            "no wait after"
+        );
     }
 }

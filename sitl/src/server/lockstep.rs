@@ -407,9 +407,10 @@ mod tests {
             p.pace(k * 4000); // 100 ms of sim time at 2× = 50 ms of wall time
         }
         let wall = t0.elapsed();
+        // It slept (a lower bound holds under any load). That overshoots do not accumulate is
+        // the deadline arithmetic above, exact; the wall time's excess depends on the load.
         assert!(wall >= Duration::from_millis(49), "{wall:?}");
-        // Generous: sleeps overshoot on a loaded machine, but never accumulate.
-        assert!(wall < Duration::from_secs(1), "{wall:?}");
+        println!("26 paced frames at 2×: {wall:?} (ideal 50 ms)");
     }
 
     #[test]

@@ -1,10 +1,13 @@
 //! Shared helpers of the lockstep tests: a minimal autopilot-side client, an in-process server
-//! and the real binary. Tests use instances 50..=59 only (TCP 4610..=4619, UDP 19460..=19469).
+//! and the real binary. The in-process server binds an ephemeral port and sends its ground
+//! truth to a socket of ours (nothing else on the machine can hold either); the binary, whose
+//! port is 4560+instance, runs on an instance of 50..=59 whose TCP and truth ports are free
+//! right before it starts, and starts again on another one if it loses the port anyway.
 // Test-only helpers: a failed socket call should fail the test loudly.
 #![allow(dead_code, clippy::unwrap_used)]
 
 use std::io::{BufRead, BufReader, Read, Write};
-use std::net::{SocketAddr, TcpStream};
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -192,12 +195,22 @@ pub struct InProcess {
     pub port: u16,
     shutdown: Arc<AtomicBool>,
     handle: Option<JoinHandle<Summary>>,
+    /// Where the ground truth goes unless the test says otherwise: a socket of ours, never
+    /// read (a full buffer only drops datagrams).
+    _truth_sink: UdpSocket,
 }
 
 impl InProcess {
+    /// `instance`'s configuration on an ephemeral port, ground truth to a socket of ours;
+    /// `tweak` may change both (e.g. the truth to the test's own receiver).
     pub fn start(instance: u16, tweak: impl FnOnce(&mut ServerConfig)) -> InProcess {
         let mut cfg = ServerConfig::for_instance(instance);
         cfg.quiet = true;
+        cfg.bind = ([127, 0, 0, 1], 0).into();
+        let truth_sink = UdpSocket::bind("127.0.0.1:0").unwrap();
+        if let Some(t) = cfg.truth.as_mut() {
+            t.addr = truth_sink.local_addr().unwrap();
+        }
         tweak(&mut cfg);
         let sim = Simulator::new(Airframe::default(), 0, 1000.0).unwrap();
         let mut server = Server::bind(cfg, sim).unwrap();
@@ -209,6 +222,7 @@ impl InProcess {
             port,
             shutdown,
             handle: Some(handle),
+            _truth_sink: truth_sink,
         }
     }
 
@@ -235,6 +249,8 @@ impl Drop for InProcess {
 /// The real `airball-sitl` binary, killed on drop.
 pub struct SitlProcess {
     pub child: Child,
+    /// The instance it runs as.
+    pub instance: u16,
     pub port: u16,
     pub startup_line: String,
     lines: Receiver<String>,
@@ -244,17 +260,57 @@ pub fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_airball-sitl")
 }
 
+/// Instances the binary's tests run on.
+pub const BINARY_INSTANCES: std::ops::RangeInclusive<u16> = 50..=59;
+
+/// Whether `instance`'s simulator TCP port and ground-truth UDP port can be bound now.
+pub fn instance_free(instance: u16) -> bool {
+    TcpListener::bind(("127.0.0.1", sim_port(instance))).is_ok()
+        && UdpSocket::bind(truth_addr(instance)).is_ok()
+}
+
 impl SitlProcess {
-    /// Start with `--instance` and `args`; wait for the startup line.
-    pub fn spawn(instance: u16, args: &[&str]) -> SitlProcess {
+    /// Start with `--instance` on a free instance of [`BINARY_INSTANCES`] (tried from one that
+    /// differs per process) and `args`; wait for the startup line. A start that loses its port
+    /// to another process after the check ("Address already in use") is retried on the next.
+    pub fn spawn(args: &[&str]) -> SitlProcess {
+        let pool: Vec<u16> = BINARY_INSTANCES.collect();
+        let start = std::process::id() as usize % pool.len();
+        let mut last = String::new();
+        for k in 0..pool.len() {
+            let instance = pool[(start + k) % pool.len()];
+            if !instance_free(instance) {
+                continue;
+            }
+            match Self::try_spawn(instance, args) {
+                Ok(p) => return p,
+                Err(e) => last = e,
+            }
+        }
+        panic!("no instance of {BINARY_INSTANCES:?} could start airball-sitl: {last}");
+    }
+
+    fn try_spawn(instance: u16, args: &[&str]) -> Result<SitlProcess, String> {
         let mut child = Command::new(bin())
             .arg("--instance")
             .arg(instance.to_string())
             .args(args)
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
+            .stderr(Stdio::piped())
             .spawn()
             .expect("spawn airball-sitl");
+        // stderr is passed through (as inherited before) and kept for the bind check.
+        let stderr = child.stderr.take().unwrap();
+        let (etx, errors) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                eprintln!("{line}");
+                if etx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
         let stdout = child.stdout.take().unwrap();
         let (tx, lines) = channel();
         std::thread::spawn(move || {
@@ -265,19 +321,28 @@ impl SitlProcess {
                 }
             }
         });
-        let startup_line = lines
-            .recv_timeout(Duration::from_secs(30))
-            .expect("startup line");
+        // A hang guard only: the line comes at once unless the machine is stuck.
+        let Ok(startup_line) = lines.recv_timeout(Duration::from_secs(120)) else {
+            let _ = child.kill();
+            let _ = child.wait();
+            let err: Vec<String> = errors.iter().collect();
+            let err = err.join("\n");
+            if err.contains("Address already in use") || err.contains("os error 98") {
+                return Err(err);
+            }
+            panic!("airball-sitl printed no startup line: {err}");
+        };
         assert!(
             startup_line.contains("listening on tcp://"),
             "{startup_line}"
         );
-        SitlProcess {
+        Ok(SitlProcess {
             child,
+            instance,
             port: sim_port(instance),
             startup_line,
             lines,
-        }
+        })
     }
 
     pub fn signal(&self, sig: &str) {
