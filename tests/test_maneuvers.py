@@ -64,6 +64,16 @@ def check_log(log_path, mission):
 # binary's default: the same seed gives the same noise draws, and a card's verdict is about that
 # seed. 7 is the seed of the in-process flight-quality table (README) for the thesis maneuvers;
 # the cards use it for every file.
+#
+# Same seed is not yet same flight over MAVLink: `airball fly` is outside the autopilot's
+# lockstep, and the sim-time gate only keeps the vehicle within 30 ms of its setpoint stream, so
+# the sim time at which each setpoint and command reaches the autopilot (and with it the arming
+# time and the mission start t0) follows this machine's scheduling. Measured on the 2-vCPU VM
+# with two nice-19 busy loops, flips_x, 12 runs per seed: t0 8.69–10.44 s, flip-segment maximum
+# 10.5–11.6 mm (seed 0), 10.2–11.2 mm (seed 7), 9.9–11.4 mm (seed 11), none near the 0.10 m
+# tolerance. A bit-identical flight needs a strict gate (the simulator stops at each setpoint
+# time until the station has seen that tick's telemetry and sent the next setpoint) and engage
+# commands timed on that grid.
 SEED = 7
 # Starts of `airball fly` that may each lose a port to an outside process before giving up.
 _FLY_ATTEMPTS = 4

@@ -16,7 +16,8 @@ fn pair() -> (std::sync::Arc<Gate>, SimGate) {
     let sim = SimGate::connect(gate.local_addr().unwrap()).unwrap();
     let t = Instant::now();
     while !gate.connected() {
-        assert!(t.elapsed() < Duration::from_secs(2), "no hello");
+        // A hang guard only: the hello crosses loopback at once.
+        assert!(t.elapsed() < Duration::from_secs(60), "no hello");
         std::thread::sleep(Duration::from_millis(1));
     }
     (gate, sim)

@@ -55,9 +55,9 @@ fn stop_sends_sigint_then_kills_a_child_that_ignores_it() {
     b.wait_ready("ready", Duration::from_secs(10), &|| false)
         .unwrap();
     assert!(a.exited().is_none() && b.exited().is_none());
-    let t = Instant::now();
+    // SIGINT ended it, not the SIGKILL that follows the 5 s grace (the status says which; how
+    // soon depends on the machine's load).
     let status = a.stop(Duration::from_secs(5)).unwrap();
-    assert!(t.elapsed() < Duration::from_secs(2), "SIGINT ended it");
     use std::os::unix::process::ExitStatusExt;
     assert_eq!(status.signal(), Some(2), "{status}");
     let t = Instant::now();
