@@ -62,8 +62,8 @@ def check_log(log_path, mission):
 
 # The simulator's sensor-noise seed each card flies, chosen here rather than left to the
 # binary's default: the same seed gives the same noise draws, and a card's verdict is about that
-# seed. 7 is the seed of the in-process flight-quality table (README) for the thesis maneuvers;
-# the cards use it for every file.
+# seed. 0: the seed the cards flew (as the simulator's default) when the README's MAVLink
+# figures were measured, now passed explicitly so that a changed default cannot move them.
 #
 # Same seed is not yet same flight over MAVLink: `airball fly` is outside the autopilot's
 # lockstep, and the sim-time gate only keeps the vehicle within 30 ms of its setpoint stream, so
@@ -74,7 +74,7 @@ def check_log(log_path, mission):
 # tolerance. A bit-identical flight needs a strict gate (the simulator stops at each setpoint
 # time until the station has seen that tick's telemetry and sent the next setpoint) and engage
 # commands timed on that grid.
-SEED = 7
+SEED = 0
 # Starts of `airball fly` that may each lose a port to an outside process before giving up.
 _FLY_ATTEMPTS = 4
 
