@@ -35,11 +35,11 @@ fn config() -> (LinkConfig, UdpSocket, UdpSocket) {
     let mut cfg = LinkConfig::px4_sitl(INSTANCE);
     cfg.gcs = Some(UdpEndpoint {
         bind: addr(0),
-        remote: gcs_remote.local_addr().unwrap(),
+        remote: gcs_remote.local_addr().expect("client address"),
     });
     cfg.api = Some(UdpEndpoint {
         bind: addr(0),
-        remote: api_remote.local_addr().unwrap(),
+        remote: api_remote.local_addr().expect("client address"),
     });
     (cfg, api_remote, gcs_remote)
 }

@@ -5,9 +5,11 @@ TCP 4560+i, ground truth UDP 19410+i, API link 14580+i → 14540+i, GCS link 185
 test's 14450+i. A fixed instance collides with whatever else runs on the machine: a vehicle
 someone started by hand, another engineer's test suite, `airball sim`. So a lease
 
-1. takes an exclusive `flock` on one lock file per *port* (not per instance: 14540+i of one
-   instance is 14580+(i−40) of another), so two pytest runs on one machine, or two fixtures in
-   one run, never share a port whichever instance numbers they picked;
+1. takes a lock per *port* (not per instance: 14540+i of one instance is 14580+(i−40) of
+   another) by binding the Linux abstract-namespace Unix socket `airball-port-<port>`, which
+   one socket at a time can hold and the kernel frees when its holder exits, however it exits;
+   the Rust tests lease through the same names (`missions::runner::ports::PortLease`), so two
+   test runs on one machine, or two fixtures in one run, never share a port;
 2. checks that each port can be bound on 127.0.0.1 right now (TCP with SO_REUSEADDR, as Rust's
    `TcpListener` binds; UDP without), which finds the processes that do not take our locks;
 3. holds the locks until released (end of the test), so nobody using this module takes them
@@ -15,16 +17,11 @@ someone started by hand, another engineer's test suite, `airball sim`. So a leas
 
 Between the check and the binaries' own bind a process that does not use these locks may still
 take a port; `conftest.Stack.start` therefore retries on another lease when a binary reports
-"Address already in use". The lock files live in a per-user directory under the system temp
-directory; a lock dies with its process, so a killed test run leaves nothing held.
+"Address already in use". A killed test run leaves nothing held.
 """
 import errno
-import fcntl
-import os
 import random
 import socket
-import tempfile
-from pathlib import Path
 
 from harness.processes import Ports
 
@@ -33,7 +30,6 @@ from harness.processes import Ports
 # 14550, where QGroundControl listens. Instance 0 is left to a vehicle started by hand.
 POOL = [i for i in range(1, 40) if i != 10]
 
-LOCK_DIR = Path(tempfile.gettempdir()) / f"airball-port-locks-{os.getuid()}"
 
 
 def instance_ports(p: Ports):
@@ -62,9 +58,9 @@ def port_free(port: int, kind: int) -> bool:
 class Lease:
     """Locks on the ports of one instance; `ports` is the instance's `Ports`."""
 
-    def __init__(self, ports: Ports, fds: list):
+    def __init__(self, ports: Ports, locks: list):
         self.ports = ports
-        self._fds = fds
+        self._locks = locks
 
     def move(self, pool=None) -> None:
         """Re-lease on another instance (the current one lost a port to an outsider) and change
@@ -72,39 +68,38 @@ class Lease:
         new = acquire(pool, avoid={self.ports.instance})
         self.release()
         self.ports.instance = new.ports.instance
-        self._fds, new._fds = new._fds, []
+        self._locks, new._locks = new._locks, []
 
     def release(self) -> None:
-        for fd in self._fds:
-            os.close(fd)   # closing the descriptor drops its flock
-        self._fds = []
+        for s in self._locks:
+            s.close()   # frees the abstract name
+        self._locks = []
 
 
-def _lock(port: int):
-    LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    fd = os.open(LOCK_DIR / f"{port}.lock", os.O_CREAT | os.O_RDWR, 0o600)
+def lock_port(port: int):
+    """The lock of `port` (a bound abstract Unix socket), or None when someone holds it."""
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        return fd
+        s.bind(f"\0airball-port-{port}".encode())
+        return s
     except OSError:
-        os.close(fd)
+        s.close()
         return None
 
 
 def try_lease(instance: int):
     """A lease on `instance` if all its ports are unlocked and free, else None."""
     p = Ports(instance)
-    fds = []
+    locks = []
     for port, kind in instance_ports(p):
-        fd = _lock(port)
-        if fd is None or not port_free(port, kind):
-            if fd is not None:
-                os.close(fd)
-            for f in fds:
-                os.close(f)
+        lock = lock_port(port)
+        if lock is not None:
+            locks.append(lock)
+        if lock is None or not port_free(port, kind):
+            for s in locks:
+                s.close()
             return None
-        fds.append(fd)
-    return Lease(p, fds)
+    return Lease(p, locks)
 
 
 def acquire(pool=None, prefer=None, avoid=()) -> Lease:
@@ -122,7 +117,7 @@ def acquire(pool=None, prefer=None, avoid=()) -> Lease:
         lease = try_lease(i)
         if lease is not None:
             return lease
-    raise RuntimeError(f"no instance of {pool} has all its ports free (locks in {LOCK_DIR})")
+    raise RuntimeError(f"no instance of {pool} has all its ports free")
 
 
 def bind_failure(text: str) -> bool:

@@ -88,17 +88,18 @@ pub fn lease_pool() -> impl Iterator<Item = u16> {
     (1..=39).filter(|&i| i != 10)
 }
 
-/// The ports of one instance held for a test: an exclusive lock on one file per port (shared
-/// with the Python harness, so a cargo test and a pytest run on one machine never pick the same
-/// port) plus a check that every port could be bound on 127.0.0.1 right before. Dropping the
-/// lease releases the locks. A process that does not use the locks may still bind a port after
-/// the check; callers retry on another lease when a binary reports "Address already in use"
-/// ([`bind_failure`]).
+/// The ports of one instance held for a test: one lock per port (a Linux abstract-namespace
+/// Unix socket named `airball-port-<port>`, shared with the Python harness, so a cargo test
+/// and a pytest run on one machine never pick the same port; the kernel frees it when the
+/// holder exits, however it exits) plus a check that every port could be bound on 127.0.0.1
+/// right before. Dropping the lease releases the locks. A process that does not take the
+/// locks may still bind a port after the check; callers retry on another lease when a binary
+/// reports "Address already in use" ([`bind_failure`]).
 #[derive(Debug)]
 pub struct PortLease {
     /// The leased instance's ports.
     pub ports: Ports,
-    _locks: Vec<std::fs::File>,
+    _locks: Vec<std::os::unix::net::UnixDatagram>,
 }
 
 impl Ports {
@@ -132,32 +133,22 @@ impl Ports {
     }
 }
 
-/// Where the lock files live: a per-user directory under the temp directory (as
-/// `tests/harness/instances.py` computes it).
-pub fn lock_dir() -> std::path::PathBuf {
-    use std::os::unix::fs::MetadataExt;
-    let uid = std::fs::metadata("/proc/self").map_or(0, |m| m.uid());
-    std::env::temp_dir().join(format!("airball-port-locks-{uid}"))
+/// The lock of `port`: binding the abstract socket name succeeds for one holder at a time.
+pub fn lock_port(port: u16) -> Option<std::os::unix::net::UnixDatagram> {
+    use std::os::linux::net::SocketAddrExt;
+    let name = format!("airball-port-{port}");
+    let addr = std::os::unix::net::SocketAddr::from_abstract_name(name.as_bytes()).ok()?;
+    std::os::unix::net::UnixDatagram::bind_addr(&addr).ok()
 }
 
 fn try_lease(instance: u16) -> Option<PortLease> {
     let ports = Ports::new(instance);
-    let dir = lock_dir();
-    std::fs::create_dir_all(&dir).ok()?;
     let mut locks = Vec::new();
     for (port, tcp) in ports.all() {
-        let f = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .read(true)
-            .write(true)
-            .open(dir.join(format!("{port}.lock")))
-            .ok()?;
-        f.try_lock().ok()?;
+        locks.push(lock_port(port)?);
         if !port_free(port, tcp) {
             return None;
         }
-        locks.push(f);
     }
     Some(PortLease {
         ports,
