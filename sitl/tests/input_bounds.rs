@@ -2,7 +2,7 @@
 //! range-checked at start (exit 2, the flag or field named with its range), the ground-truth
 //! socket binds `--bind` and denies MAV_CMD_INJECT_FAILURE without `--allow-failure-injection`,
 //! and a physics state that turns non-finite stops the simulator with exit 3 and a message
-//! (instances 44..=46).
+//! (bad flags and files exit before any socket is bound; the running cases take a free instance).
 
 mod lockstep_support;
 
@@ -132,10 +132,13 @@ fn truth_socket_is_bound_to_loopback_and_denies_injection_without_the_flag() {
     let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
     rx.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
     let dest = rx.local_addr().unwrap().to_string();
-    let mut p = lockstep_support::SitlProcess::spawn(
-        45,
-        &["--speed-factor", "max", "--quiet", "--truth-addr", &dest],
-    );
+    let mut p = lockstep_support::SitlProcess::spawn(&[
+        "--speed-factor",
+        "max",
+        "--quiet",
+        "--truth-addr",
+        &dest,
+    ]);
     // The physics (and the truth) start with the first autopilot; this one never replies, so
     // the simulator freewheels at real time.
     let _c = Client::connect(p.port);
@@ -191,10 +194,11 @@ fn non_finite_state_stops_the_simulator_with_exit_3() {
         a.body.inertia_diag_kg_m2 = [1e-9; 3];
         a.rotors.motor_mass_kg = 0.0;
     });
+    let instance = lockstep_support::free_instance();
     let mut child = Command::new(bin())
         .args([
             "--instance",
-            "46",
+            &instance.to_string(),
             "--speed-factor",
             "max",
             "--truth-addr",
@@ -214,7 +218,7 @@ fn non_finite_state_stops_the_simulator_with_exit_3() {
         first.push(byte[0]);
     }
     assert!(String::from_utf8_lossy(&first).contains("listening"));
-    let mut c = Client::connect(lockstep_support::sim_port(46));
+    let mut c = Client::connect(lockstep_support::sim_port(instance));
     let mut controls = [0.0f32; 16];
     controls[..6].fill(0.5);
     controls[6..12].fill(0.02);

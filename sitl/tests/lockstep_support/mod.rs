@@ -306,9 +306,9 @@ impl SitlProcess {
             for line in BufReader::new(stderr).lines() {
                 let Ok(line) = line else { break };
                 eprintln!("{line}");
-                if etx.send(line).is_err() {
-                    break;
-                }
+                // Keep draining after the bind check is over: a closed pipe would make the
+                // simulator's next eprintln! panic.
+                let _ = etx.send(line);
             }
         });
         let stdout = child.stdout.take().unwrap();
@@ -383,6 +383,17 @@ impl Drop for SitlProcess {
             let _ = self.child.wait();
         }
     }
+}
+
+/// A free instance of [`BINARY_INSTANCES`] (checked now, tried from one that differs per
+/// process), for tests that start the binary themselves to read its stderr.
+pub fn free_instance() -> u16 {
+    let pool: Vec<u16> = BINARY_INSTANCES.collect();
+    let start = std::process::id() as usize % pool.len();
+    (0..pool.len())
+        .map(|k| pool[(start + k) % pool.len()])
+        .find(|&i| instance_free(i))
+        .expect("a free simulator instance")
 }
 
 /// Run the binary to completion with `args`; returns (exit code, stderr).
