@@ -199,13 +199,18 @@ fn run() -> Result<ExitCode> {
         _ => {}
     }
     let stored = signing_load.stored();
+    // One save writer thread for the parameter and the mission file.
+    let save_writer = persistence
+        .writer()
+        .ok_or_else(|| "the save writer did not start".to_owned());
     let mut server = GcsServer::new(links, store, persistence).context("MAVLink links")?;
     server.core_mut().install_signing(signing_store, stored);
     let (mission_file, mission_load) = match &cfg.params {
-        Some(p) => MissionFile::open(
+        Some(p) => MissionFile::open_with(
             mission_path_for_params(p),
             &home,
             links.core.mission.max_range_m,
+            save_writer,
         ),
         None => (MissionFile::disabled(), MissionLoad::Disabled),
     };
@@ -257,6 +262,9 @@ fn run() -> Result<ExitCode> {
         Duration::from_millis(4),
         &move || stop_flag.load(Ordering::Relaxed),
     );
+    if !server.settle_saves(&mut rt, Duration::from_secs(1)) {
+        eprintln!("airball-autopilot: a parameter or mission save did not finish before exit");
+    }
     if let Err(e) = server.shutdown() {
         eprintln!("airball-autopilot: {e}");
     }

@@ -233,13 +233,22 @@ impl GcsCore {
         self.vehicle_touched = false;
     }
 
-    /// Write accepted parameter and mission changes before anything queued (their
-    /// PARAM_VALUE and MISSION_ACK acknowledgements among it) can be sent.
-    pub(super) fn save_pending(&mut self) {
-        self.params.save_pending(&mut self.out);
-        if let Some(e) = self.mission.save_pending() {
-            self.out.status_text(Dest::All, Severity::Error, &e);
-        }
+    /// Hand accepted parameter and mission changes to the save writer and queue the
+    /// acknowledgements (PARAM_VALUE, MISSION_ACK) of those now on disk, or their refusals when
+    /// a write failed. Never blocks: the writes run on the writer thread.
+    pub(super) fn poll_saves(&mut self, vehicle: &mut dyn VehicleApi) {
+        let rolled_back = self.params.poll_saves(vehicle, &mut self.out)
+            | self.mission.poll_saves(vehicle, &mut self.out);
+        self.vehicle_touched |= rolled_back;
+    }
+
+    /// Wait (up to `timeout` per write) until every accepted change is on disk and its
+    /// acknowledgement queued (shutdown, tests). False when a write did not finish in time.
+    pub fn settle_saves(&mut self, timeout: std::time::Duration, vehicle: &mut dyn VehicleApi) -> bool {
+        let p = self.params.settle_saves(timeout, vehicle, &mut self.out);
+        let m = self.mission.settle_saves(timeout, vehicle, &mut self.out);
+        self.vehicle_touched = true;
+        p && m
     }
 
     /// Store plans in `file` from now on and fly `plans` (read from it at start) as if just
@@ -512,9 +521,10 @@ impl GcsCore {
     /// Finish a poll: operator texts, HEARTBEAT on any arming/mode/status change, due
     /// telemetry, parameter streams, mission retries and MISSION_ITEM_REACHED.
     pub fn finish(&mut self, now_us: u64, vehicle: &mut dyn VehicleApi) {
-        // One write for all of this poll's accepted PARAM_SETs, before their acknowledgements
-        // can leave (`drain_frames` checks again for callers that skip `finish`).
-        self.save_pending();
+        // This poll's accepted changes go to the writer thread; acknowledgements of earlier
+        // ones that are now on disk are queued (coalesced: one write for all changes made
+        // while the previous write was in flight).
+        self.poll_saves(vehicle);
         self.relay_plant_acks(now_us, vehicle);
         if self.vehicle_touched {
             self.snap = vehicle.snapshot();

@@ -17,6 +17,8 @@
 //! | `RX_BAD` | framing errors: bad CRC, malformed bytes, unknown message ids |
 //! | `SG_REFUSE` | frames refused by the signing policy (all reasons) |
 //! | `ID_REFUSE` | writes refused by SYSID_ENFORCE |
+//! | `SP_REFUSE`, `PRM_REFUSE`, `MIS_REFUSE`, `CMD_UNSUP` | refused setpoints, PARAM_SETs (incl. those whose file write failed), mission uploads (incl. failed writes), unsupported commands |
+//! | `SAVE_OK`, `SAVE_FAIL` | parameter and mission file writes done by the save writer thread, and failed |
 //!
 //! and, only once non-zero: the signing refusals by reason `SG_UNSIGN`, `SG_BADSIG`,
 //! `SG_REPLAY`, `SG_STALE`, `SG_NOSLOT`, `SG_SETUP` (SETUP_SIGNING from an untrusted link),
@@ -47,8 +49,6 @@ impl GcsCore {
     /// Frame everything queued and hand each frame to `emit` with its link: one frame per link
     /// the message goes to, with that link's sequence number, signed while a key is set.
     pub fn drain_frames(&mut self, mut emit: impl FnMut(LinkId, &[u8])) {
-        // Accepted parameter and plan changes reach their files before their acks leave.
-        self.save_pending();
         let (sys, comp) = (self.cfg.system_id, self.cfg.component_id);
         let signing = self.guard.signing_mut();
         let buf = &mut self.tx_buf;
@@ -89,14 +89,21 @@ impl GcsCore {
         // Vehicle-wide refusals (every link): setpoints, parameter sets, mission uploads and
         // commands the vehicle does not implement.
         let p = self.params.stats();
+        let (pf, mf) = (
+            self.params.persistence().stats(),
+            self.mission.file().stats(),
+        );
         let refusals = [
             ("SP_REFUSE", self.offboard.refused_total()),
             (
                 "PRM_REFUSE",
-                p.set_out_of_range + p.set_wrong_type + p.set_unknown,
+                p.set_out_of_range + p.set_wrong_type + p.set_unknown + p.set_unsaved,
             ),
             ("MIS_REFUSE", self.mission.stats().uploads_failed),
             ("CMD_UNSUP", self.commands.unsupported),
+            // Parameter and mission file writes done on the writer thread, and failed.
+            ("SAVE_OK", pf.saves + mf.saves),
+            ("SAVE_FAIL", pf.save_errors + mf.save_errors),
         ];
         for i in 0..self.links.len() {
             let rx = self.links[i].rx;

@@ -179,6 +179,12 @@ impl GcsServer {
         }
     }
 
+    /// At shutdown: let the save writer finish the accepted changes (up to `timeout` per
+    /// write) and queue their acknowledgements. False when a write did not finish.
+    pub fn settle_saves(&mut self, vehicle: &mut dyn VehicleApi, timeout: Duration) -> bool {
+        self.core.settle_saves(timeout, vehicle)
+    }
+
     /// At shutdown: send what is queued and save the signing timestamp.
     pub fn shutdown(&mut self) -> Result<(), super::signing_store::SigningFileError> {
         self.flush();

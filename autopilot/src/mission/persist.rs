@@ -2,11 +2,12 @@
 //! rally points (PX4 keeps them in dataman across reboots).
 //!
 //! One TOML file next to the parameter file (`<params>.mission`), every item in its
-//! MISSION_ITEM_INT wire form, written with the parameter file's atomic writer (temp, fsync,
-//! rename, directory fsync) whenever a plan is accepted or cleared, before the MISSION_ACK
-//! leaves ([`super::MissionProtocol::save_pending`]). A file that does not parse, or holds an
-//! item the protocol would refuse, is reported and left untouched; the plans start empty and
-//! the next accepted upload replaces it.
+//! MISSION_ITEM_INT wire form, written by the parameters' save writer thread
+//! ([`crate::params::SaveWriter`]: temp, fsync, rename, directory fsync) whenever a plan is
+//! accepted or cleared; the MISSION_ACK leaves only once the write is on disk, and a write that
+//! fails turns it into an error ([`super::MissionProtocol::poll_saves`]). A file that does not
+//! parse, or holds an item the protocol would refuse, is reported and left untouched; the plans
+//! start empty and the next accepted upload replaces it.
 
 use std::path::{Path, PathBuf};
 
@@ -14,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::item::{MissionItem, MissionType};
 use crate::link::geo::GeoPoint;
+use crate::params::{SaveSlot, SaveWriter};
 
 /// The three plans, indexed by [`MissionType::index`].
 pub type Plans = [Vec<MissionItem>; 3];
@@ -92,11 +94,10 @@ pub struct MissionFileStats {
     pub save_errors: u64,
 }
 
-/// Where the plans are stored (or nowhere).
+/// Where the plans are stored (or nowhere), and the write in flight.
 #[derive(Debug, Default)]
 pub struct MissionFile {
-    path: Option<PathBuf>,
-    stats: MissionFileStats,
+    slot: Option<SaveSlot>,
 }
 
 impl MissionFile {
@@ -105,9 +106,20 @@ impl MissionFile {
         Self::default()
     }
 
-    /// Use `path`, and read the plans stored there; each item is validated against `origin`
-    /// and `max_range_m` as an upload is.
+    /// Use `path` with a writer thread of its own ([`Self::open_with`]).
     pub fn open(path: PathBuf, origin: &GeoPoint, max_range_m: f64) -> (Self, MissionLoad) {
+        let writer = SaveWriter::spawn().map_err(|e| format!("cannot start the save writer: {e}"));
+        Self::open_with(path, origin, max_range_m, writer)
+    }
+
+    /// Use `path`, written through `writer` (the parameter file's), and read the plans stored
+    /// there; each item is validated against `origin` and `max_range_m` as an upload is.
+    pub fn open_with(
+        path: PathBuf,
+        origin: &GeoPoint,
+        max_range_m: f64,
+        writer: Result<SaveWriter, String>,
+    ) -> (Self, MissionLoad) {
         let load = match std::fs::read_to_string(&path) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => MissionLoad::NoFile,
             Err(e) => MissionLoad::Failed(format!("{}: {e}", path.display())),
@@ -118,43 +130,38 @@ impl MissionFile {
         };
         (
             Self {
-                path: Some(path),
-                stats: MissionFileStats::default(),
+                slot: Some(SaveSlot::new(path, 0o666, writer)),
             },
             load,
         )
     }
 
-    /// Write `plans` (no-op when disabled).
-    pub fn save(&mut self, plans: &Plans) -> Result<(), String> {
-        let Some(path) = &self.path else {
-            return Ok(());
-        };
+    /// The file's text for `plans`.
+    pub fn render(plans: &Plans) -> Result<String, String> {
         let stored = StoredPlans {
             mission: to_stored(&plans[0]),
             fence: to_stored(&plans[1]),
             rally: to_stored(&plans[2]),
         };
-        let result = toml::to_string(&stored)
-            .map_err(|e| e.to_string())
-            .and_then(|text| {
-                crate::params::write_atomic(path, text.as_bytes()).map_err(|e| e.to_string())
-            });
-        match &result {
-            Ok(()) => self.stats.saves += 1,
-            Err(_) => self.stats.save_errors += 1,
-        }
-        result.map_err(|e| format!("mission file {}: {e}", path.display()))
+        toml::to_string(&stored).map_err(|e| e.to_string())
     }
 
     /// The file, if any.
     pub fn path(&self) -> Option<&Path> {
-        self.path.as_deref()
+        self.slot.as_ref().map(SaveSlot::path)
+    }
+
+    /// The write slot (`None` when disabled).
+    pub(super) fn slot_mut(&mut self) -> Option<&mut SaveSlot> {
+        self.slot.as_mut()
     }
 
     /// Counters.
     pub fn stats(&self) -> MissionFileStats {
-        self.stats
+        MissionFileStats {
+            saves: self.slot.as_ref().map_or(0, |s| s.writes),
+            save_errors: self.slot.as_ref().map_or(0, |s| s.failures),
+        }
     }
 }
 
@@ -222,11 +229,10 @@ mod tests {
     fn plans_round_trip_and_bad_files_are_reported_untouched() {
         let origin = GeoPoint::FLORIDA_TECH;
         let path = scratch("roundtrip");
-        let (mut f, load) = MissionFile::open(path.clone(), &origin, 1000.0);
+        let (_, load) = MissionFile::open(path.clone(), &origin, 1000.0);
         assert!(matches!(load, MissionLoad::NoFile));
         let plans: Plans = [vec![waypoint(0, 1.0), waypoint(1, 2.0)], vec![], vec![]];
-        f.save(&plans).unwrap();
-        assert_eq!(f.stats().saves, 1);
+        std::fs::write(&path, MissionFile::render(&plans).unwrap()).unwrap();
         let (_, load) = MissionFile::open(path.clone(), &origin, 1000.0);
         let MissionLoad::Loaded(back) = load else {
             panic!("{load:?}")
@@ -254,8 +260,8 @@ mod tests {
             "mission = [ {seq = 0"
         );
         // Items out of sequence are refused too.
-        let mut gap = MissionFile::open(path.clone(), &origin, 1000.0).0;
-        gap.save(&[vec![waypoint(1, 1.0)], vec![], vec![]]).unwrap();
+        let gap: Plans = [vec![waypoint(1, 1.0)], vec![], vec![]];
+        std::fs::write(&path, MissionFile::render(&gap).unwrap()).unwrap();
         let (_, load) = MissionFile::open(path, &origin, 1000.0);
         assert!(
             matches!(load, MissionLoad::Failed(ref e) if e.contains("seq")),

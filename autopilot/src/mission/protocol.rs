@@ -14,6 +14,11 @@
 //! - MISSION_CLEAR_ALL, MISSION_SET_CURRENT; fence (type 1) and rally (type 2) plans are stored
 //!   separately and served back, so MISSION_FENCE/RALLY can be advertised.
 //!   All timing is vehicle (sim) time.
+//! - With a mission file, MISSION_ACK means durable: an accepted plan goes to the vehicle at once
+//!   (deterministic in sim time) and to the save writer thread; its MISSION_ACK is queued in
+//!   the first poll after the write is on disk. A write that fails restores the plans on disk
+//!   (and gives the vehicle its previous mission back), answers every upload waiting for it
+//!   with MAV_MISSION_ERROR and says why in a STATUSTEXT naming the file and the OS error.
 
 use mavlink_ext::airball::{
     MISSION_COUNT_DATA, MISSION_REQUEST_INT_DATA, MavMessage, MavMissionType,
@@ -108,8 +113,33 @@ pub struct MissionProtocol {
     stats: MissionStats,
     /// Where accepted plans are stored across restarts.
     file: MissionFile,
-    /// A plan changed since the last [`Self::save_pending`].
-    unsaved: bool,
+    /// A plan changed since the last acknowledgement was queued or registered.
+    changed: bool,
+    /// What the file holds.
+    durable: Plans,
+    /// The snapshot the write in flight is writing.
+    in_flight: Option<Plans>,
+    /// MISSION_ACKs waiting for a write.
+    pending: Vec<PendingAck>,
+}
+
+/// A MISSION_ACK waiting for the write of generation `generation`.
+#[derive(Debug, Clone, Copy)]
+struct PendingAck {
+    generation: u64,
+    link: LinkId,
+    to: (u8, u8),
+    code: u8,
+    type_raw: u8,
+    opaque_id: u32,
+}
+
+/// Bit for bit (NaN parameters, e.g. "keep yaw", compare equal to themselves).
+fn same_plan(a: &[MissionItem], b: &[MissionItem]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| {
+            x.mission_type == y.mission_type && x.encode_int(0, 0) == y.encode_int(0, 0)
+        })
 }
 
 fn mav_type(t: MissionType) -> MavMissionType {
@@ -138,7 +168,10 @@ impl MissionProtocol {
             current_due: false,
             stats: MissionStats::default(),
             file: MissionFile::disabled(),
-            unsaved: false,
+            changed: false,
+            durable: Default::default(),
+            in_flight: None,
+            pending: Vec::new(),
         }
     }
 
@@ -158,18 +191,160 @@ impl MissionProtocol {
             }
         }
         // What was read is what is on disk.
-        self.unsaved = false;
+        self.durable = self.plans.clone();
+        self.changed = false;
         self.current_due = false;
     }
 
-    /// Write the plans to the file if one changed since the last call. The caller runs this
-    /// before it sends its outbox, so that a MISSION_ACK accepting a plan leaves only once the
-    /// plan is on disk. Returns the error text when the write failed.
-    pub fn save_pending(&mut self) -> Option<String> {
-        if !std::mem::take(&mut self.unsaved) {
-            return None;
+    /// Queue the MISSION_ACK for a request that committed (or tried to commit) plans: now when
+    /// nothing changed or there is no file, else once the change is on disk.
+    fn answer(&mut self, link: LinkId, to: (u8, u8), code: u8, type_raw: u8, out: &mut Outbox) {
+        let opaque_id = match MissionType::from_wire(type_raw) {
+            Some(t) if code == result::ACCEPTED => self.plan_id(t),
+            _ => 0,
+        };
+        let changed = std::mem::take(&mut self.changed);
+        match self.file.slot_mut() {
+            Some(slot) if changed => {
+                let generation = slot.mark_dirty();
+                self.pending.push(PendingAck {
+                    generation,
+                    link,
+                    to,
+                    code,
+                    type_raw,
+                    opaque_id,
+                });
+            }
+            _ => self.release(link, to, code, type_raw, opaque_id, out),
         }
-        self.file.save(&self.plans).err()
+    }
+
+    fn release(
+        &mut self,
+        link: LinkId,
+        to: (u8, u8),
+        code: u8,
+        type_raw: u8,
+        opaque_id: u32,
+        out: &mut Outbox,
+    ) {
+        if code == result::ACCEPTED {
+            self.stats.uploads_accepted += 1;
+        }
+        ack(out, link, to, code, type_raw, opaque_id);
+    }
+
+    /// Each poll: take the writer's answers (queue the MISSION_ACKs they make durable, or roll
+    /// back and answer ERROR), then hand the writer the plans if they changed and no write is
+    /// in flight. Never blocks. True when a rollback changed the plans.
+    pub fn poll_saves(&mut self, vehicle: &mut dyn VehicleApi, out: &mut Outbox) -> bool {
+        let mut rolled_back = false;
+        while let Some(done) = self.file.slot_mut().and_then(|s| s.poll()) {
+            rolled_back |= self.apply_done(done, vehicle, out);
+        }
+        self.submit_due();
+        rolled_back
+    }
+
+    /// Like [`Self::poll_saves`] until no write is in flight or due, waiting up to `timeout`
+    /// for each (shutdown, tests). False when a write did not finish in time.
+    pub fn settle_saves(
+        &mut self,
+        timeout: std::time::Duration,
+        vehicle: &mut dyn VehicleApi,
+        out: &mut Outbox,
+    ) -> bool {
+        loop {
+            self.poll_saves(vehicle, out);
+            let Some(slot) = self.file.slot_mut() else {
+                return true;
+            };
+            if !slot.busy() {
+                return true;
+            }
+            match slot.wait(timeout) {
+                Some(done) => {
+                    self.apply_done(done, vehicle, out);
+                }
+                None => return false,
+            }
+        }
+    }
+
+    /// MISSION_ACKs waiting for a write.
+    pub fn pending_acks(&self) -> usize {
+        self.pending.len()
+    }
+
+    fn submit_due(&mut self) {
+        let Some(slot) = self.file.slot_mut() else {
+            return;
+        };
+        let snapshot = self.plans.clone();
+        let for_writer = snapshot.clone();
+        let submitted = slot.submit_if_due(move || {
+            Box::new(move || MissionFile::render(&for_writer).map(String::into_bytes))
+        });
+        if submitted.is_some() {
+            self.in_flight = Some(snapshot);
+        }
+    }
+
+    fn apply_done(
+        &mut self,
+        done: crate::params::Done,
+        vehicle: &mut dyn VehicleApi,
+        out: &mut Outbox,
+    ) -> bool {
+        match done.result {
+            Ok(()) => {
+                if let Some(p) = self.in_flight.take() {
+                    self.durable = p;
+                }
+                let (now, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.pending)
+                    .into_iter()
+                    .partition(|a| a.generation <= done.generation);
+                self.pending = later;
+                for a in now {
+                    self.release(a.link, a.to, a.code, a.type_raw, a.opaque_id, out);
+                }
+                false
+            }
+            Err(e) => {
+                // Back to the plans on disk: the failed write's and every later change.
+                self.in_flight = None;
+                if let Some(slot) = self.file.slot_mut() {
+                    slot.cancel();
+                }
+                let mut changed = false;
+                for t in TYPES {
+                    let i = t.index();
+                    if same_plan(&self.plans[i], &self.durable[i]) {
+                        continue;
+                    }
+                    changed = true;
+                    if t == MissionType::Mission {
+                        // It was accepted before, so the vehicle takes it again.
+                        vehicle.mission_updated(&self.durable[i]);
+                    }
+                    self.plans[i] = self.durable[i].clone();
+                    self.ids[i] = plan_crc(&self.plans[i]);
+                }
+                self.current_due |= changed;
+                let refused = std::mem::take(&mut self.pending);
+                self.stats.uploads_failed += refused.len() as u64;
+                out.status_text(
+                    Dest::All,
+                    Severity::Error,
+                    &format!("Mission not saved, refused: {e}"),
+                );
+                for a in refused {
+                    ack(out, a.link, a.to, result::ERROR, a.type_raw, 0);
+                }
+                changed
+            }
+        }
     }
 
     /// The mission file (path, counters).
@@ -258,7 +433,7 @@ impl MissionProtocol {
         self.upload = None;
         if count == 0 {
             let code = self.commit(t, Vec::new(), vehicle);
-            ack(out, link, src, code, type_raw, 0);
+            self.answer(link, src, code, type_raw, out);
             return;
         }
         if count > self.cfg.capacity {
@@ -293,8 +468,7 @@ impl MissionProtocol {
         self.ids[t.index()] = plan_crc(&items);
         self.plans[t.index()] = items;
         self.current_due = true;
-        self.unsaved = true;
-        self.stats.uploads_accepted += 1;
+        self.changed = true;
         result::ACCEPTED
     }
 
@@ -351,7 +525,7 @@ impl MissionProtocol {
         }
         let items = self.upload.take().map(|u| u.items).unwrap_or_default();
         let code = self.commit(t, items, vehicle);
-        ack(out, link, src, code, t.wire(), self.plan_id(t));
+        self.answer(link, src, code, t.wire(), out);
     }
 
     /// MISSION_REQUEST_LIST: announce the stored plan.
@@ -439,7 +613,7 @@ impl MissionProtocol {
                 code = result::DENIED;
             }
         }
-        ack(out, link, src, code, type_raw, 0);
+        self.answer(link, src, code, type_raw, out);
     }
 
     /// MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: true when the vehicle switched.

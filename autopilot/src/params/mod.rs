@@ -1,5 +1,6 @@
 //! Parameters: the registry of every tunable ([`params()`]), the live values ([`ParamStore`]),
-//! their atomic file persistence ([`ParamPersistence`]) and the MAVLink parameter protocol
+//! their atomic file persistence ([`ParamPersistence`], written off the control loop by the
+//! [`SaveWriter`] thread) and the MAVLink parameter protocol
 //! ([`ParamProtocol`], PX4 flavour with bytewise integer encoding).
 //!
 //! The vehicle loop reads values with [`ParamStore::get_f32`] / [`ParamStore::get_i32`] and
@@ -11,6 +12,7 @@ mod persist;
 mod protocol;
 mod registry;
 mod store;
+mod writer;
 
 pub use encode::{decode_set, encode_bytewise, wire_type};
 pub use persist::{
@@ -20,3 +22,4 @@ pub use persist::{
 pub use protocol::{ParamProtocol, ParamStats, ParamStreamConfig, param_name};
 pub use registry::{BASE_PARAMS, ParamDef, ParamKind, params};
 pub use store::{ParamError, ParamStore, ParamValue};
+pub use writer::{Done, HOLD_ENV, QUEUE_DEPTH, Render, SaveSlot, SaveWriter, SubmitError};

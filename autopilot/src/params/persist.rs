@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 
 use super::registry::ParamKind;
 use super::store::{ParamStore, ParamValue};
+use super::writer::{SaveSlot, SaveWriter};
 
 /// Errors of the parameter file.
 #[derive(Debug, thiserror::Error)]
@@ -76,6 +77,11 @@ pub fn load_file(path: &Path, store: &mut ParamStore) -> Result<LoadReport, Para
     let table: toml::Table = text
         .parse()
         .map_err(|e: toml::de::Error| corrupt(e.message().to_owned()))?;
+    if table.is_empty() {
+        // Empty, blank or only comments (`touch params.toml`): no values, every default.
+        // Nothing is lost by writing over it, so it does not block saves as a corrupt file does.
+        return Ok(LoadReport::default());
+    }
     let params = table
         .get("params")
         .and_then(toml::Value::as_table)
@@ -161,6 +167,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// e.g. 0o600 for a secret. A stale temporary from a killed save is removed first, so it can
 /// neither lend its permissions nor make the exclusive create fail.
 pub fn write_atomic_mode(path: &Path, bytes: &[u8], mode: u32) -> std::io::Result<()> {
+    let tmp = write_temp(path, bytes, mode)?;
+    commit_temp(path, &tmp)
+}
+
+/// The first half of [`write_atomic_mode`]: `bytes` in the temporary file beside `path`,
+/// fsynced; returns its path. On error nothing is left behind.
+pub(super) fn write_temp(path: &Path, bytes: &[u8], mode: u32) -> std::io::Result<PathBuf> {
     let tmp = temp_path(path);
     let write = || -> std::io::Result<()> {
         let _ = fs::remove_file(&tmp);
@@ -172,17 +185,30 @@ pub fn write_atomic_mode(path: &Path, bytes: &[u8], mode: u32) -> std::io::Resul
         f.write_all(bytes)?;
         f.sync_all()
     };
-    if let Err(e) = write().and_then(|()| fs::rename(&tmp, path)) {
+    if let Err(e) = write() {
         let _ = fs::remove_file(&tmp);
         return Err(e);
     }
-    // Make the rename itself durable; failure here leaves a valid file either way.
-    if let Some(dir) = tmp.parent()
-        && let Ok(d) = File::open(dir)
-    {
-        let _ = d.sync_all();
+    Ok(tmp)
+}
+
+/// The second half: rename `tmp` over `path`, then fsync the directory so the rename itself is
+/// durable. A directory that cannot be fsynced fails the save (the caller must not claim
+/// durability it does not have; the file is valid either way), except for file systems that
+/// do not implement a directory fsync (EINVAL), where the rename is all there is.
+pub(super) fn commit_temp(path: &Path, tmp: &Path) -> std::io::Result<()> {
+    if let Err(e) = fs::rename(tmp, path) {
+        let _ = fs::remove_file(tmp);
+        return Err(e);
     }
-    Ok(())
+    let dir = match tmp.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    match File::open(dir)?.sync_all() {
+        Err(e) if e.raw_os_error() == Some(nix::errno::Errno::EINVAL as i32) => Ok(()),
+        r => r,
+    }
 }
 
 /// Write `store` to `path` atomically ([`write_atomic`]).
@@ -204,12 +230,13 @@ pub struct PersistStats {
     pub blocked: u64,
 }
 
-/// Where parameters are stored, and whether saving is allowed.
+/// Where parameters are stored, whether saving is allowed, and the save in flight on the
+/// writer thread ([`SaveSlot`]).
 #[derive(Debug, Default)]
 pub struct ParamPersistence {
-    path: Option<PathBuf>,
+    slot: Option<SaveSlot>,
     blocked: bool,
-    stats: PersistStats,
+    blocked_count: u64,
 }
 
 impl ParamPersistence {
@@ -218,69 +245,45 @@ impl ParamPersistence {
         Self::default()
     }
 
-    /// Load `path` into `store` and remember it for saves. A missing file is fine; a corrupt
-    /// or unreadable one leaves the defaults in `store` and blocks saving (see module docs).
+    /// Load `path` into `store` and remember it for saves, which go through a new writer
+    /// thread ([`SaveWriter::spawn`]). A missing or empty file is fine; a corrupt or unreadable
+    /// one leaves the defaults in `store` and blocks saving (see module docs).
     pub fn open(path: impl Into<PathBuf>, store: &mut ParamStore) -> (Self, LoadOutcome) {
+        let writer = SaveWriter::spawn().map_err(|e| format!("cannot start the save writer: {e}"));
+        Self::open_with(path, store, writer)
+    }
+
+    /// [`Self::open`] with saves through `writer` (shared with the mission file; tests).
+    pub fn open_with(
+        path: impl Into<PathBuf>,
+        store: &mut ParamStore,
+        writer: Result<SaveWriter, String>,
+    ) -> (Self, LoadOutcome) {
         let path = path.into();
         // A process killed inside a save leaves its temporary file; it was never the live file
         // (the rename did not happen), so it holds nothing the live file lacks.
         let _ = fs::remove_file(temp_path(&path));
+        let with = |blocked| Self {
+            slot: Some(SaveSlot::new(path.clone(), 0o666, writer.clone())),
+            blocked,
+            blocked_count: 0,
+        };
         if !path.exists() {
-            return (
-                Self {
-                    path: Some(path),
-                    ..Self::default()
-                },
-                LoadOutcome::NoFile,
-            );
+            return (with(false), LoadOutcome::NoFile);
         }
         let mut scratch = store.clone();
         match load_file(&path, &mut scratch) {
             Ok(report) => {
                 *store = scratch;
-                (
-                    Self {
-                        path: Some(path),
-                        ..Self::default()
-                    },
-                    LoadOutcome::Loaded(report),
-                )
+                (with(false), LoadOutcome::Loaded(report))
             }
-            Err(e) => (
-                Self {
-                    path: Some(path),
-                    blocked: true,
-                    ..Self::default()
-                },
-                LoadOutcome::Failed(e),
-            ),
-        }
-    }
-
-    /// Save `store` (no-op when disabled).
-    pub fn save(&mut self, store: &ParamStore) -> Result<(), ParamFileError> {
-        let Some(path) = &self.path else {
-            return Ok(());
-        };
-        if self.blocked {
-            self.stats.blocked += 1;
-            return Err(ParamFileError::Blocked(path.clone()));
-        }
-        match save_file(path, store) {
-            Ok(()) => {
-                self.stats.saves += 1;
-                Ok(())
-            }
-            Err(e) => {
-                self.stats.save_errors += 1;
-                Err(e)
-            }
+            Err(e) => (with(true), LoadOutcome::Failed(e)),
         }
     }
 
     /// The configured file.
     pub fn path(&self) -> Option<&Path> {
-        self.path.as_deref()
+        self.slot.as_ref().map(SaveSlot::path)
     }
 
     /// Saving is blocked (corrupt file at start).
@@ -288,9 +291,31 @@ impl ParamPersistence {
         self.blocked
     }
 
+    /// The writer thread, to share with the mission file (`None` when disabled or when it
+    /// could not be started).
+    pub fn writer(&self) -> Option<SaveWriter> {
+        self.slot.as_ref().and_then(SaveSlot::writer)
+    }
+
     /// Counters.
     pub fn stats(&self) -> PersistStats {
-        self.stats
+        PersistStats {
+            saves: self.slot.as_ref().map_or(0, |s| s.writes),
+            save_errors: self.slot.as_ref().map_or(0, |s| s.failures),
+            blocked: self.blocked_count,
+        }
+    }
+
+    /// Why a change cannot be saved now, if it cannot (blocked; counted).
+    pub(super) fn refuse_blocked(&mut self) -> Option<ParamFileError> {
+        let path = self.slot.as_ref().filter(|_| self.blocked)?.path().to_owned();
+        self.blocked_count += 1;
+        Some(ParamFileError::Blocked(path))
+    }
+
+    /// The save slot (`None` when disabled).
+    pub(super) fn slot_mut(&mut self) -> Option<&mut SaveSlot> {
+        self.slot.as_mut()
     }
 }
 

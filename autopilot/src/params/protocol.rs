@@ -9,13 +9,23 @@
 //! - PARAM_SET is always answered with PARAM_VALUE (QGC and MAVProxy wait for it): the new value
 //!   broadcast on every link when accepted, the unchanged old value to the requester when the
 //!   value is out of range or of the wrong type (PX4 stays silent there, which hangs scripts).
+//! - With a parameter file, the acknowledgement means durable. An accepted value takes effect
+//!   at once (the vehicle sees it in the tick it arrived in, so a lockstep run stays
+//!   deterministic in sim time) and is written by the save writer thread
+//!   ([`super::writer`]); its PARAM_VALUE is queued only when a write that includes it is on
+//!   disk, in the first poll after the write finished (so its sim time depends on the disk, the
+//!   change's does not). A write that fails rolls the live values back to the file's, refuses
+//!   every set waiting for it (PARAM_VALUE with the value on disk, to the requester) and says
+//!   why in a STATUSTEXT naming the file and the OS error. A file that was corrupt at start
+//!   refuses sets the same way, at once (PX4 saves asynchronously and acknowledges before: a
+//!   power cut or a full disk loses acknowledged values).
 //! - Integers are encoded bytewise. `_HASH_CHECK` is not sent: QGC then does a full load.
 
 use mavlink_ext::airball::{MavMessage, MavParamType, PARAM_VALUE_DATA};
 
 use super::encode::{decode_set, encode_bytewise, wire_type};
-use super::persist::ParamPersistence;
-use super::store::ParamStore;
+use super::persist::{ParamPersistence, render};
+use super::store::{ParamStore, ParamValue};
 use crate::link::outbox::{Dest, LinkId, Outbox};
 use crate::link::vehicle::{Severity, VehicleApi};
 
@@ -54,6 +64,18 @@ pub struct ParamStats {
     pub set_wrong_type: u64,
     /// PARAM_SET for an unknown name.
     pub set_unknown: u64,
+    /// PARAM_SET refused because the parameter file could not be written (or was corrupt at
+    /// start); the value on disk was kept.
+    pub set_unsaved: u64,
+}
+
+/// A PARAM_VALUE acknowledgement waiting for the write of generation `generation`.
+#[derive(Debug, Clone, Copy)]
+struct PendingAck {
+    generation: u64,
+    link: LinkId,
+    index: usize,
+    value: ParamValue,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -71,8 +93,12 @@ pub struct ParamProtocol {
     cfg: ParamStreamConfig,
     streams: Vec<ListStream>,
     stats: ParamStats,
-    /// Accepted changes not yet written ([`Self::save_pending`]).
-    unsaved: bool,
+    /// What the file holds (the values at start, then each write's snapshot once durable).
+    durable: ParamStore,
+    /// The snapshot the write in flight is writing.
+    in_flight: Option<ParamStore>,
+    /// Acknowledgements waiting for a write, in arrival order.
+    pending: Vec<PendingAck>,
 }
 
 /// Decode a NUL-padded 16-byte parameter name.
@@ -85,12 +111,14 @@ impl ParamProtocol {
     /// Serve `store`, saving accepted changes through `persistence`.
     pub fn new(store: ParamStore, persistence: ParamPersistence, cfg: ParamStreamConfig) -> Self {
         Self {
-            store,
             persistence,
             cfg,
             streams: Vec::new(),
             stats: ParamStats::default(),
-            unsaved: false,
+            durable: store.clone(),
+            in_flight: None,
+            pending: Vec::new(),
+            store,
         }
     }
 
@@ -116,8 +144,13 @@ impl ParamProtocol {
 
     /// PARAM_VALUE for the parameter at `index`.
     pub fn param_value(&self, index: usize) -> Option<MavMessage> {
+        self.value_msg(index, self.store.value(index)?)
+    }
+
+    /// PARAM_VALUE saying the parameter at `index` holds `value`.
+    fn value_msg(&self, index: usize, value: ParamValue) -> Option<MavMessage> {
         let def = self.store.def(index)?;
-        let (value, t) = encode_bytewise(self.store.value(index)?);
+        let (value, t) = encode_bytewise(value);
         Some(MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
             param_value: value,
             param_count: self.store.len() as u16,
@@ -185,20 +218,12 @@ impl ParamProtocol {
         let Some(kind) = self.store.def(index).map(|d| d.kind) else {
             return;
         };
-        let result = decode_set(value, wire, kind).and_then(|v| self.store.set_index(index, v));
-        match result {
-            Ok(old) => {
-                self.stats.sets_accepted += 1;
-                // Broadcast: every client's parameter cache must see the change (PX4 does too).
-                self.push_value(Dest::All, index, out);
-                if self.store.value(index) != Some(old) {
-                    // Written once per poll by `save_pending`, before the outbox (and this
-                    // PARAM_VALUE, the client's acknowledgement) is sent: a burst of sets
-                    // costs one file write, and no acknowledged value can be lost.
-                    self.unsaved = true;
-                    vehicle.param_changed(&self.store, name);
-                }
-            }
+        let result = decode_set(value, wire, kind).and_then(|v| {
+            self.store.validate(index, v)?;
+            Ok(v)
+        });
+        let new = match result {
+            Ok(v) => v,
             Err(e) => {
                 match e {
                     super::store::ParamError::WrongType => self.stats.set_wrong_type += 1,
@@ -211,19 +236,153 @@ impl ParamProtocol {
                 );
                 // The spec's acknowledgement: the current (unchanged) value.
                 self.push_value(Dest::Link(link), index, out);
+                return;
+            }
+        };
+        if let Some(e) = self.persistence.refuse_blocked() {
+            // Applying it would make an acknowledgement the file cannot back.
+            self.stats.set_unsaved += 1;
+            out.status_text(Dest::Link(link), Severity::Error, &e.to_string());
+            self.push_value(Dest::Link(link), index, out);
+            return;
+        }
+        let old = self.store.value(index);
+        if self.store.set_index(index, new).is_err() {
+            return;
+        }
+        let changed = old != Some(new);
+        if changed {
+            vehicle.param_changed(&self.store, name);
+        }
+        match self.persistence.slot_mut() {
+            // No file, or an unchanged value with nothing in flight (so it is what is on
+            // disk): acknowledged now. Broadcast: every client's cache must see the change
+            // (PX4 does too).
+            None => self.acknowledge(index, new, out),
+            Some(slot) if !changed && !slot.busy() => self.acknowledge(index, new, out),
+            Some(slot) => {
+                let generation = slot.mark_dirty();
+                self.pending.push(PendingAck {
+                    generation,
+                    link,
+                    index,
+                    value: new,
+                });
             }
         }
     }
 
-    /// Write the accepted changes since the last call, if any, to the parameter file. The
-    /// caller runs this before it sends the outbox, so that a PARAM_VALUE acknowledging a
-    /// change leaves only once the change is on disk (PX4 saves asynchronously and can lose an
-    /// acknowledged value to a power cut).
-    pub fn save_pending(&mut self, out: &mut Outbox) {
-        if std::mem::take(&mut self.unsaved)
-            && let Err(e) = self.persistence.save(&self.store)
-        {
-            out.status_text(Dest::All, Severity::Error, &e.to_string());
+    fn acknowledge(&mut self, index: usize, value: ParamValue, out: &mut Outbox) {
+        self.stats.sets_accepted += 1;
+        if let Some(m) = self.value_msg(index, value) {
+            out.send(Dest::All, &m);
+            self.stats.values_sent += 1;
+        }
+    }
+
+    /// Each poll: take the writer's answers (queue the acknowledgements they make durable, or
+    /// roll back and refuse), then hand the writer the live values if they changed and no
+    /// write is in flight. Never blocks. Returns true when a rollback changed the values (the
+    /// vehicle has been told through [`VehicleApi::param_changed`]).
+    pub fn poll_saves(&mut self, vehicle: &mut dyn VehicleApi, out: &mut Outbox) -> bool {
+        let mut rolled_back = false;
+        while let Some(done) = self.persistence.slot_mut().and_then(|s| s.poll()) {
+            rolled_back |= self.apply_done(done, vehicle, out);
+        }
+        self.submit_due();
+        rolled_back
+    }
+
+    /// Like [`Self::poll_saves`] until no write is in flight or due, waiting up to `timeout`
+    /// for each (shutdown, tests). False when a write did not finish in time.
+    pub fn settle_saves(
+        &mut self,
+        timeout: std::time::Duration,
+        vehicle: &mut dyn VehicleApi,
+        out: &mut Outbox,
+    ) -> bool {
+        loop {
+            self.poll_saves(vehicle, out);
+            let Some(slot) = self.persistence.slot_mut() else {
+                return true;
+            };
+            if !slot.busy() {
+                return true;
+            }
+            match slot.wait(timeout) {
+                Some(done) => {
+                    self.apply_done(done, vehicle, out);
+                }
+                None => return false,
+            }
+        }
+    }
+
+    /// Acknowledgements waiting for a write.
+    pub fn pending_acks(&self) -> usize {
+        self.pending.len()
+    }
+
+    fn submit_due(&mut self) {
+        let Some(slot) = self.persistence.slot_mut() else {
+            return;
+        };
+        let snapshot = self.store.clone();
+        let for_writer = snapshot.clone();
+        let submitted =
+            slot.submit_if_due(move || Box::new(move || Ok(render(&for_writer).into_bytes())));
+        if submitted.is_some() {
+            self.in_flight = Some(snapshot);
+        }
+    }
+
+    fn apply_done(
+        &mut self,
+        done: super::writer::Done,
+        vehicle: &mut dyn VehicleApi,
+        out: &mut Outbox,
+    ) -> bool {
+        match done.result {
+            Ok(()) => {
+                if let Some(s) = self.in_flight.take() {
+                    self.durable = s;
+                }
+                let (now, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.pending)
+                    .into_iter()
+                    .partition(|a| a.generation <= done.generation);
+                self.pending = later;
+                for a in now {
+                    self.acknowledge(a.index, a.value, out);
+                }
+                false
+            }
+            Err(e) => {
+                // Back to what is on disk: the failed write's changes and every later one
+                // (they were made on top of it).
+                self.in_flight = None;
+                if let Some(slot) = self.persistence.slot_mut() {
+                    slot.cancel();
+                }
+                let changed: Vec<&'static str> = (0..self.store.len())
+                    .filter(|&i| self.store.value(i) != self.durable.value(i))
+                    .filter_map(|i| self.store.def(i).map(|d| d.name))
+                    .collect();
+                self.store = self.durable.clone();
+                for name in &changed {
+                    vehicle.param_changed(&self.store, name);
+                }
+                let refused = std::mem::take(&mut self.pending);
+                self.stats.set_unsaved += refused.len() as u64;
+                out.status_text(
+                    Dest::All,
+                    Severity::Error,
+                    &format!("Param set refused, not saved: {e}"),
+                );
+                for a in refused {
+                    self.push_value(Dest::Link(a.link), a.index, out);
+                }
+                !changed.is_empty()
+            }
         }
     }
 
