@@ -5,7 +5,14 @@ DESIGN §8: "bad input never ... loses a parameter or a log". Two ways to lose o
 1. The autopilot dies while it saves parameters. persist.rs writes a temporary file, fsyncs it
    and renames it over the old one, so a kill at any instant must leave either the old or the
    new file, never a torn one, and every PARAM_SET the autopilot already acknowledged (its
-   PARAM_VALUE echo goes out after the save returned) must be on disk.
+   PARAM_VALUE echo goes out only once the save writer thread has the value on disk) must be
+   on disk. Every other kill lands inside a save by construction, not by luck: the writer's
+   test-only hook (AIRBALL_TEST_HOLD_SAVE, params/writer.rs) holds an armed save after its
+   temporary file is fsynced and before the rename, and says so on a FIFO; the test kills then.
+   The file cannot be written (a directory where the temporary file goes, a parameter path
+   under a regular file; both fail for root too): the PARAM_SET is refused with the value on
+   disk, the upload with MAV_MISSION_ERROR, a STATUSTEXT names the file and the OS error, and
+   a restarted autopilot has what the vehicle said it had.
 2. `airball fly` dies mid-flight. Its CSV log and tlog are written through buffers; whatever
    sat in a buffer at the kill is gone, so the runner must flush at a bounded interval and
    the files must read back up to about that interval before the kill.
@@ -13,6 +20,7 @@ DESIGN §8: "bad input never ... loses a parameter or a log". Two ways to lose o
 import csv
 import os
 import random
+import select
 import signal
 import subprocess
 import time
@@ -95,15 +103,17 @@ def _allowed(name, before, sent):
     return [p.value for p in mine[last_ack:]]
 
 
-def _hammer(v, rng, duration_s):
-    """PARAM_SETs for `duration_s` of wall time, WINDOW in flight; returns every set sent, in
-    order, with its acknowledgement (a PARAM_VALUE echo with the same name and value)."""
+def _hammer(v, rng, done):
+    """PARAM_SETs, WINDOW in flight, until `done(acked)` (acked: the number acknowledged so
+    far) says stop; returns every set sent, in order, with its acknowledgement (a PARAM_VALUE
+    echo with the same name and value)."""
     sent = []
     outstanding = []          # [(Pending, wall time sent)], in send order
-    end = time.monotonic() + duration_s
-    while time.monotonic() < end:
+    acked = 0
+    while not done(acked):
         now = time.monotonic()
-        # A set unanswered for 0.5 s is taken as lost (it stays unacknowledged).
+        # A set unanswered for 0.5 s is taken as lost (it stays unacknowledged; sets held
+        # behind a held save are never answered).
         outstanding = [(p, t) for p, t in outstanding if now - t < 0.5]
         while len(outstanding) < WINDOW:
             name, value, wire = _random_set(rng)
@@ -121,17 +131,52 @@ def _hammer(v, rng, duration_s):
                         if p.name == name and paramfile.same_value(p.value, got)), None)
             if hit is not None:
                 outstanding[hit][0].acked = True
+                acked += 1
                 outstanding = [(p, t) for i, (p, t) in enumerate(outstanding)
                                if i > hit or (i < hit and p.name != name)]
             m = v.conn.recv_match(type="PARAM_VALUE", blocking=False)
     return sent
 
 
-def test_kill9_during_parameter_saves_never_loses_or_tears_the_file(stack_factory):
-    """≥ 20 SIGKILLs at seeded random moments while PARAM_SETs stream in: after each, the
-    file parses, every hammered value is the old or a sent one, every acknowledged set is on
-    disk, nothing else changed, and the restarted autopilot loads exactly the file (no
-    'corrupt file' fallback)."""
+class SaveHold:
+    """The writer's test-only hold hook (params/writer.rs): `arm` makes the next save stop
+    between its fsynced temporary file and the rename and write the temporary's path to the
+    FIFO `held`. The FIFO is opened read-write and non-blocking here, so the writer's open
+    never waits for us and `held()` is a plain poll."""
+
+    def __init__(self, d: Path):
+        self.dir = d
+        d.mkdir()
+        os.mkfifo(d / "held")
+        os.mkfifo(d / "release")
+        self.fd = os.open(d / "held", os.O_RDWR | os.O_NONBLOCK)
+
+    def arm(self):
+        (self.dir / "arm").write_text("")
+
+    def held(self):
+        """The held save's temporary file, once a save is held (else None)."""
+        if not select.select([self.fd], [], [], 0)[0]:
+            return None
+        return os.read(self.fd, 4096).decode().strip()
+
+    def close(self):
+        os.close(self.fd)
+
+
+#: Hang guard for a kill that waits for a held save (the hammer keeps changing values, so the
+#: next save comes within milliseconds; this only turns a broken hook into a failure).
+HOLD_GUARD_S = 120.0
+
+
+def test_kill9_during_parameter_saves_never_loses_or_tears_the_file(stack_factory, test_dir,
+                                                                    monkeypatch):
+    """24 SIGKILLs while PARAM_SETs stream in, every other one inside a held save (temporary
+    file written and fsynced, not renamed): after each, the file parses, every hammered value
+    is the old or a sent one, every acknowledged set is on disk, nothing else changed, and the
+    restarted autopilot loads exactly the file (no 'corrupt file' fallback)."""
+    hold = SaveHold(test_dir / "hold")
+    monkeypatch.setenv("AIRBALL_TEST_HOLD_SAVE", str(hold.dir))
     stack = stack_factory(speed_factor="5").start()
     v = Vehicle(stack.ports.api_remote)
     v.wait_heartbeat(timeout=30)
@@ -144,15 +189,34 @@ def test_kill9_during_parameter_saves_never_loses_or_tears_the_file(stack_factor
     rng = random.Random(SEED)
     path = stack.params_file
     tmp = path.parent / f".{path.name}.tmp"
-    acked_total = sent_total = inside_save = 0
+    acked_total = sent_total = held_kills = 0
     before = paramfile.effective(paramfile.read(path), defaults)
     for k in range(KILLS):
-        # Seeded kill moment: from a few sets in to a few hundred.
-        sent = _hammer(v, rng, rng.uniform(0.02, 0.4))
+        # Seeded kill moment: after a seeded number of acknowledged sets.
+        target = rng.randint(1, 150)
+        sent = _hammer(v, rng, lambda acked: acked >= target)
+        acked = sum(p.acked for p in sent)
+        assert acked >= target
+        if k % 2 == 0:
+            # Inside a save: arm the hook and keep changing values until a save is held.
+            hold.arm()
+            guard = time.monotonic() + HOLD_GUARD_S
+            held = []
+
+            def is_held(_acked):
+                assert time.monotonic() < guard, f"kill {k}: no save was held"
+                held.append(hold.held())
+                return held[-1] is not None
+
+            sent += _hammer(v, rng, is_held)
+            assert Path(held[-1]) == tmp, held[-1]
+            assert tmp.exists(), f"kill {k}: held save without its temporary file"
+            paramfile.read(tmp)            # complete and fsynced before the rename
         stack.autopilot.kill9()
         sent_total += len(sent)
         acked_total += sum(p.acked for p in sent)
-        inside_save += tmp.exists()
+        if k % 2 == 0:
+            held_kills += tmp.exists()
 
         try:
             on_disk = paramfile.read(path)
@@ -167,12 +231,13 @@ def test_kill9_during_parameter_saves_never_loses_or_tears_the_file(stack_factor
                 f"kill {k}: {name} = {now[name]} on disk; allowed {allowed[:5]}"
                 f"{'…' if len(allowed) > 5 else ''} (before {before[name]})")
 
-        # The restarted autopilot loads exactly this file.
+        # The restarted autopilot loads exactly this file (and clears the temporary).
         v.pump()
         stack.start_autopilot()
         v.wait_heartbeat(timeout=20)
         log = stack.autopilot.log_text()
         assert "unusable" not in log and "corrupt" not in log, f"kill {k}: {log}"
+        assert not tmp.exists(), f"kill {k}: stale temporary file kept after the restart"
         live = gcs.download_params(v)
         assert live.complete(), f"kill {k}: download after restart incomplete"
         live_values = {n: val for n, (val, _t, _i) in live.by_name().items()}
@@ -181,11 +246,111 @@ def test_kill9_during_parameter_saves_never_loses_or_tears_the_file(stack_factor
                 f"kill {k}: {name} = {live_values[name]} loaded, {now[name]} on disk"
         before = now
     stack.stop()
+    hold.close()
     print(f"\n{KILLS} kills, {sent_total} PARAM_SETs sent, {acked_total} acknowledged, "
-          f"{inside_save} kills landed inside a save (temporary file present)")
-    # The kills must actually have hit the saves: otherwise this test proves nothing.
-    assert acked_total >= 10 * KILLS
-    assert inside_save >= 1, "no kill landed inside a save: the window was never exercised"
+          f"{held_kills} kills inside a held save (temporary file present)")
+    assert held_kills == KILLS // 2
+
+
+# -- the file cannot be written -----------------------------------------------------------------
+
+def _plan(north_e7):
+    it = gcs.mission_item_int
+    return [it(0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 2.5, (0, 0, 0, float("nan"))),
+            it(1, M.MAV_CMD_NAV_WAYPOINT, 280_653_000 + north_e7, -806_236_000, 3.0),
+            it(2, M.MAV_CMD_NAV_LAND, 280_653_000, -806_236_000, 0.0)]
+
+
+def _same_plan(got, plan):
+    return got is not None and [(g.command, g.x, g.y, g.z) for g in got] == \
+        [(p["command"], p["x"], p["y"], p["z"]) for p in plan]
+
+
+def _texts(v):
+    v.pump(0.2)
+    return "".join(v.texts)
+
+
+def test_param_set_and_upload_refused_when_the_files_cannot_be_written(stack_factory):
+    """A set and an upload that cannot be saved (a directory sits where each save's temporary
+    file goes: EEXIST, also for root) are refused: the old value echoed, MAV_MISSION_ERROR, a
+    STATUSTEXT with the file and the OS error; the vehicle keeps what is on disk, and so does a
+    restarted autopilot. With the cause gone, saves work again."""
+    stack = stack_factory(speed_factor="5").start()
+    v = Vehicle(stack.ports.api_remote)
+    v.wait_heartbeat(timeout=30)
+    name = "MPC_XY_CRUISE"                      # default 5.0, range 0..20
+    m = gcs.set_param(v, name, 3.5, REAL32)
+    assert m is not None and m.param_value == 3.5
+    first = _plan(180)
+    ack, _ = gcs.upload_mission(v, first)
+    assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
+
+    path = stack.params_file
+    blockers = [path.parent / f".{path.name}.tmp", path.parent / f".{path.name}.mission.tmp"]
+    for b in blockers:
+        b.mkdir()
+        (b / "keep").write_text("")            # not removable as a stale temporary file
+    v.texts.clear()
+    m = gcs.set_param(v, name, 4.25, REAL32)
+    assert m is not None, "PARAM_SET not answered"
+    assert m.param_value == 3.5, f"refused set echoed {m.param_value}, on disk 3.5"
+    text = _texts(v)
+    assert "not saved" in text and "os error" in text and f".{path.name}.tmp" in text, text
+    m = gcs.read_param(v, name)
+    assert m is not None and m.param_value == 3.5
+
+    v.texts.clear()
+    second = _plan(900)
+    ack, _ = gcs.upload_mission(v, second)
+    assert ack is not None and ack.type == M.MAV_MISSION_ERROR, ack
+    text = _texts(v)
+    assert "Mission not saved" in text and "os error" in text, text
+    assert _same_plan(gcs.download_mission(v), first)
+
+    stack.autopilot.kill9()
+    stack.start_autopilot()
+    v.wait_heartbeat(timeout=20)
+    m = gcs.read_param(v, name)
+    assert m is not None and m.param_value == 3.5, "restart: not the value on disk"
+    assert _same_plan(gcs.download_mission(v), first), "restart: not the plan on disk"
+
+    for b in blockers:
+        (b / "keep").unlink()
+        b.rmdir()
+    m = gcs.set_param(v, name, 4.25, REAL32)
+    assert m is not None and m.param_value == 4.25
+    ack, _ = gcs.upload_mission(v, second)
+    assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
+    stack.autopilot.kill9()
+    stack.start_autopilot()
+    v.wait_heartbeat(timeout=20)
+    m = gcs.read_param(v, name)
+    assert m is not None and m.param_value == 4.25
+    assert _same_plan(gcs.download_mission(v), second)
+    v.close()
+
+
+def test_param_set_refused_when_the_parameter_directory_does_not_exist(stack_factory, test_dir):
+    """`--params` under a regular file (ENOTDIR, also for root): every set is refused with the
+    default echoed and the reason given, and an upload with MAV_MISSION_ERROR."""
+    plain = test_dir / "plain"
+    plain.write_text("")
+    stack = stack_factory(speed_factor="5")
+    stack.params_file = plain / "params.toml"
+    stack.start()
+    v = Vehicle(stack.ports.api_remote)
+    v.wait_heartbeat(timeout=30)
+    v.texts.clear()
+    m = gcs.set_param(v, "MPC_XY_CRUISE", 3.5, REAL32)
+    assert m is not None and m.param_value == 5.0, "refused set must echo the default"
+    text = _texts(v)
+    assert "not saved" in text and "Not a directory" in text, text
+    ack, _ = gcs.upload_mission(v, _plan(180))
+    assert ack is not None and ack.type == M.MAV_MISSION_ERROR, ack
+    got = gcs.download_mission(v)
+    assert got is not None and got == []
+    v.close()
 
 
 # -- logs of a killed `airball fly` -----------------------------------------------------------

@@ -244,7 +244,11 @@ impl GcsCore {
 
     /// Wait (up to `timeout` per write) until every accepted change is on disk and its
     /// acknowledgement queued (shutdown, tests). False when a write did not finish in time.
-    pub fn settle_saves(&mut self, timeout: std::time::Duration, vehicle: &mut dyn VehicleApi) -> bool {
+    pub fn settle_saves(
+        &mut self,
+        timeout: std::time::Duration,
+        vehicle: &mut dyn VehicleApi,
+    ) -> bool {
         let p = self.params.settle_saves(timeout, vehicle, &mut self.out);
         let m = self.mission.settle_saves(timeout, vehicle, &mut self.out);
         self.vehicle_touched = true;

@@ -308,7 +308,12 @@ impl ParamPersistence {
 
     /// Why a change cannot be saved now, if it cannot (blocked; counted).
     pub(super) fn refuse_blocked(&mut self) -> Option<ParamFileError> {
-        let path = self.slot.as_ref().filter(|_| self.blocked)?.path().to_owned();
+        let path = self
+            .slot
+            .as_ref()
+            .filter(|_| self.blocked)?
+            .path()
+            .to_owned();
         self.blocked_count += 1;
         Some(ParamFileError::Blocked(path))
     }

@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender, TryRecvError};
 use std::time::Duration;
 
-use super::persist::{commit_temp, write_temp};
+use super::persist::{commit_temp, temp_path, write_temp};
 
 /// Jobs that may wait for the writer at once. Each file has at most one write in flight and one
 /// waiting (the protocols submit the next only after the previous is answered), so this is
@@ -149,13 +149,14 @@ fn run(rx: &Receiver<Job>, hold: Option<&Path>) {
 }
 
 fn write(path: &Path, mode: u32, render: Render, hold: Option<&Path>) -> Result<(), String> {
-    let what = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let bytes = render().map_err(|e| what(&e))?;
-    let tmp = write_temp(path, &bytes, mode).map_err(|e| what(&e))?;
+    let p = path.display();
+    let bytes = render().map_err(|e| format!("{p}: {e}"))?;
+    let tmp = write_temp(path, &bytes, mode)
+        .map_err(|e| format!("{p}: writing {}: {e}", temp_path(path).display()))?;
     if let Some(dir) = hold {
         hold_here(dir, &tmp);
     }
-    commit_temp(path, &tmp).map_err(|e| what(&e))
+    commit_temp(path, &tmp).map_err(|e| format!("{p}: rename or directory fsync: {e}"))
 }
 
 /// The test-only hold (module docs). Failures of the hook itself are reported and ignored.
@@ -172,7 +173,10 @@ fn hold_here(dir: &Path, tmp: &Path) {
         Ok(())
     };
     if let Err(e) = held() {
-        eprintln!("airball-autopilot: {HOLD_ENV} hook in {}: {e}", dir.display());
+        eprintln!(
+            "airball-autopilot: {HOLD_ENV} hook in {}: {e}",
+            dir.display()
+        );
     }
 }
 
@@ -253,7 +257,13 @@ impl SaveSlot {
         self.in_flight = Some(generation);
         let sent = match &self.writer {
             Ok(w) => w
-                .submit(&self.path, self.mode, generation, render(), self.reply_tx.clone())
+                .submit(
+                    &self.path,
+                    self.mode,
+                    generation,
+                    render(),
+                    self.reply_tx.clone(),
+                )
                 .map_err(|e| e.to_string()),
             Err(e) => Err(e.clone()),
         };
@@ -291,5 +301,78 @@ impl SaveSlot {
             Err(_) => self.failures += 1,
         }
         done
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    #[test]
+    fn jobs_waiting_for_the_writer_coalesce_by_path_and_the_queue_is_bounded() {
+        let dir = std::env::temp_dir().join(format!("airball-writer-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        let hold = dir.join("hold");
+        fs::create_dir_all(&hold).unwrap();
+        for fifo in ["held", "release"] {
+            let st = std::process::Command::new("mkfifo")
+                .arg(hold.join(fifo))
+                .status()
+                .unwrap();
+            assert!(st.success());
+        }
+        let w = SaveWriter::spawn_with_hold(Some(hold.clone())).unwrap();
+        let path = dir.join("f.toml");
+        let renders = Arc::new(AtomicUsize::new(0));
+        let job = |n: u64| -> Render {
+            let renders = renders.clone();
+            Box::new(move || {
+                renders.fetch_add(1, Ordering::SeqCst);
+                Ok(format!("n = {n}\n").into_bytes())
+            })
+        };
+        let (tx, rx) = mpsc::channel();
+        fs::write(hold.join("arm"), b"").unwrap();
+        w.submit(&path, 0o666, 1, job(1), tx.clone()).unwrap();
+        // The writer holds job 1 inside its window.
+        let mut line = String::new();
+        fs::File::open(hold.join("held"))
+            .unwrap()
+            .read_to_string(&mut line)
+            .unwrap();
+        assert!(line.trim_end().ends_with(".f.toml.tmp"), "{line}");
+        for n in 2..=(QUEUE_DEPTH as u64 + 1) {
+            w.submit(&path, 0o666, n, job(n), tx.clone()).unwrap();
+        }
+        let over = QUEUE_DEPTH as u64 + 2;
+        assert_eq!(
+            w.submit(&path, 0o666, over, job(over), tx.clone()),
+            Err(SubmitError::Full),
+            "a full queue refuses at once"
+        );
+        drop(
+            fs::OpenOptions::new()
+                .write(true)
+                .open(hold.join("release"))
+                .unwrap(),
+        );
+        let mut answered: Vec<u64> = (0..=QUEUE_DEPTH)
+            .map(|_| {
+                let d = rx.recv().unwrap();
+                assert_eq!(d.result, Ok(()));
+                d.generation
+            })
+            .collect();
+        answered.sort_unstable();
+        assert_eq!(answered, (1..=QUEUE_DEPTH as u64 + 1).collect::<Vec<_>>());
+        // The held write plus one for everything queued behind it; the newest state won.
+        assert_eq!(renders.load(Ordering::SeqCst), 2);
+        assert_eq!(
+            fs::read_to_string(&path).unwrap(),
+            format!("n = {}\n", QUEUE_DEPTH + 1)
+        );
+        let _ = fs::remove_dir_all(&dir);
     }
 }
