@@ -9,6 +9,7 @@ import math
 from pymavlink import mavutil
 
 from harness import gcs
+from harness.vehicle import Vehicle
 
 M = mavutil.mavlink
 
@@ -91,3 +92,28 @@ def test_param_set_survives_restart(stack, vehicle):
     m = gcs.read_param(vehicle, "MIS_TAKEOFF_ALT")
     assert m is not None and math.isclose(m.param_value, 2.5, rel_tol=1e-6)
 
+
+
+def test_empty_parameter_file_is_an_empty_table(stack_factory):
+    """`touch params.toml`: the autopilot starts on the defaults without calling the file
+    corrupt, a set is saved over it and survives a restart (issue 16: an empty file used to
+    block every save)."""
+    stack = stack_factory(speed_factor="5")
+    stack.params_file.parent.mkdir(parents=True, exist_ok=True)
+    stack.params_file.write_text("")
+    stack.start()
+    v = Vehicle(stack.ports.api_remote)
+    try:
+        v.wait_heartbeat(timeout=30)
+        log = stack.autopilot.log_text()
+        assert "unusable" not in log and "corrupt" not in log, log
+        m = gcs.set_param(v, "MPC_XY_CRUISE", 3.75, M.MAV_PARAM_TYPE_REAL32)
+        assert m is not None and m.param_value == 3.75, "set refused or not echoed"
+        assert "MPC_XY_CRUISE = 3.75" in stack.params_file.read_text()
+        stack.autopilot.stop()
+        stack.start_autopilot()
+        v.wait_heartbeat(timeout=20)
+        m = gcs.read_param(v, "MPC_XY_CRUISE")
+        assert m is not None and m.param_value == 3.75
+    finally:
+        v.close()

@@ -18,8 +18,9 @@ class ParamFileError(Exception):
 
 
 def read(path: Path):
-    """{name: value} of the file, {} if it does not exist; raises ParamFileError when it does
-    not parse or lacks the [params] table (what the autopilot would call corrupt)."""
+    """{name: value} of the file, {} if it does not exist or is empty (blanks and comments
+    only); raises ParamFileError when it does not parse or lacks the [params] table (what the
+    autopilot would call corrupt)."""
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
@@ -28,6 +29,8 @@ def read(path: Path):
         doc = tomllib.loads(raw.decode("utf-8"))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
         raise ParamFileError(f"{path} does not parse ({e}); {len(raw)} bytes: {raw[-200:]!r}")
+    if not doc:
+        return {}
     table = doc.get("params")
     if not isinstance(table, dict):
         raise ParamFileError(f"{path} has no [params] table: {raw[:200]!r}")

@@ -278,9 +278,10 @@ impl MissionProtocol {
     }
 
     fn submit_due(&mut self) {
-        let Some(slot) = self.file.slot_mut() else {
+        let Some(slot) = self.file.slot_mut().filter(|s| s.due()) else {
             return;
         };
+        // Only when a write is due: the loop copies the state twice per write, not per poll.
         let snapshot = self.plans.clone();
         let for_writer = snapshot.clone();
         let submitted = slot.submit_if_due(move || {

@@ -2,10 +2,14 @@
 //!
 //! Saving is atomic: the text goes to a temporary file in the same directory, is fsynced, and is
 //! renamed over the old file (then the directory is fsynced), so a crash leaves either the old
-//! or the new file, never a torn one. A file that cannot be parsed is reported and *left alone*:
-//! the store keeps its defaults and later saves are refused until the operator deals with the
-//! file, because silently overwriting it would lose the parameters it holds (DESIGN §8).
-//! Storing only non-default values lets new default values reach existing installations.
+//! or the new file, never a torn one. The writes run on the save writer thread
+//! ([`super::writer`]), never in the control loop, and a PARAM_SET is acknowledged only once
+//! its value is on disk ([`super::ParamProtocol`]). A file that cannot be parsed is reported
+//! and *left alone*: the store keeps its defaults and sets are refused until the operator
+//! deals with the file, because silently overwriting it would lose the parameters it holds
+//! (DESIGN §8). An empty file (or blanks and comments only, e.g. `touch params.toml`) is an
+//! empty table: defaults, and saves replace it. Storing only non-default values lets new
+//! default values reach existing installations.
 
 use std::fs::{self, File, OpenOptions};
 use std::io::Write;

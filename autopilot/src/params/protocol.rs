@@ -324,9 +324,10 @@ impl ParamProtocol {
     }
 
     fn submit_due(&mut self) {
-        let Some(slot) = self.persistence.slot_mut() else {
+        let Some(slot) = self.persistence.slot_mut().filter(|s| s.due()) else {
             return;
         };
+        // Only when a write is due: the loop copies the state twice per write, not per poll.
         let snapshot = self.store.clone();
         let for_writer = snapshot.clone();
         let submitted =

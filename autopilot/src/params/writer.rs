@@ -25,7 +25,7 @@
 use std::fs;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender, TryRecvError};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, SyncSender};
 use std::time::Duration;
 
 use super::persist::{commit_temp, temp_path, write_temp};
@@ -115,21 +115,21 @@ impl SaveWriter {
     }
 }
 
+/// Jobs a newer one of the same file replaced: (generation, where to answer).
+type Replaced = Vec<(u64, Sender<Done>)>;
+
 fn run(rx: &Receiver<Job>, hold: Option<&Path>) {
     while let Ok(first) = rx.recv() {
         // Everything queued meanwhile, coalesced by path: the newest job of a file wins and
         // answers for the ones it replaced.
-        let mut batch: Vec<(Job, Vec<(u64, Sender<Done>)>)> = vec![(first, Vec::new())];
-        loop {
-            match rx.try_recv() {
-                Ok(job) => match batch.iter_mut().find(|(j, _)| j.path == job.path) {
-                    Some((old, replaced)) => {
-                        let old = std::mem::replace(old, job);
-                        replaced.push((old.generation, old.reply));
-                    }
-                    None => batch.push((job, Vec::new())),
-                },
-                Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
+        let mut batch: Vec<(Job, Replaced)> = vec![(first, Vec::new())];
+        while let Ok(job) = rx.try_recv() {
+            match batch.iter_mut().find(|(j, _)| j.path == job.path) {
+                Some((old, replaced)) => {
+                    let old = std::mem::replace(old, job);
+                    replaced.push((old.generation, old.reply));
+                }
+                None => batch.push((job, Vec::new())),
             }
         }
         for (job, replaced) in batch {
@@ -239,6 +239,11 @@ impl SaveSlot {
         self.dirty || self.in_flight.is_some()
     }
 
+    /// A change waits and no write is in flight: [`Self::submit_if_due`] would submit.
+    pub fn due(&self) -> bool {
+        self.dirty && self.in_flight.is_none()
+    }
+
     /// Forget the change not yet submitted (after a rollback).
     pub fn cancel(&mut self) {
         self.dirty = false;
@@ -248,7 +253,7 @@ impl SaveSlot {
     /// Returns the generation submitted; a submission that fails is answered at once (a
     /// [`Done`] with the error, seen by the next [`Self::poll`]).
     pub fn submit_if_due(&mut self, render: impl FnOnce() -> Render) -> Option<u64> {
-        if !self.dirty || self.in_flight.is_some() {
+        if !self.due() {
             return None;
         }
         self.dirty = false;
