@@ -266,9 +266,12 @@ def _same_plan(got, plan):
         [(p["command"], p["x"], p["y"], p["z"]) for p in plan]
 
 
-def _texts(v):
-    v.pump(0.2)
-    return "".join(v.texts)
+def _texts(g):
+    """Every STATUSTEXT the ground-station link `g` has received (they go to every link; the
+    api-link helpers filter by type and drop them). A text is queued before the answer it
+    explains and sent first, so it is in `g`'s socket once that answer has arrived."""
+    g.pump(0.2)
+    return "".join(g.texts)
 
 
 def test_param_set_and_upload_refused_when_the_files_cannot_be_written(stack_factory):
@@ -278,7 +281,9 @@ def test_param_set_and_upload_refused_when_the_files_cannot_be_written(stack_fac
     restarted autopilot. With the cause gone, saves work again."""
     stack = stack_factory(speed_factor="5").start()
     v = Vehicle(stack.ports.api_remote)
+    g = Vehicle(stack.ports.gcs_remote)
     v.wait_heartbeat(timeout=30)
+    g.wait_heartbeat(timeout=30)
     name = "MPC_XY_CRUISE"                      # default 5.0, range 0..20
     m = gcs.set_param(v, name, 3.5, REAL32)
     assert m is not None and m.param_value == 3.5
@@ -291,20 +296,21 @@ def test_param_set_and_upload_refused_when_the_files_cannot_be_written(stack_fac
     for b in blockers:
         b.mkdir()
         (b / "keep").write_text("")            # not removable as a stale temporary file
-    v.texts.clear()
+    g.pump()
+    g.texts.clear()
     m = gcs.set_param(v, name, 4.25, REAL32)
     assert m is not None, "PARAM_SET not answered"
     assert m.param_value == 3.5, f"refused set echoed {m.param_value}, on disk 3.5"
-    text = _texts(v)
+    text = _texts(g)
     assert "not saved" in text and "os error" in text and f".{path.name}.tmp" in text, text
     m = gcs.read_param(v, name)
     assert m is not None and m.param_value == 3.5
 
-    v.texts.clear()
+    g.texts.clear()
     second = _plan(900)
     ack, _ = gcs.upload_mission(v, second)
     assert ack is not None and ack.type == M.MAV_MISSION_ERROR, ack
-    text = _texts(v)
+    text = _texts(g)
     assert "Mission not saved" in text and "os error" in text, text
     assert _same_plan(gcs.download_mission(v), first)
 
@@ -329,6 +335,7 @@ def test_param_set_and_upload_refused_when_the_files_cannot_be_written(stack_fac
     assert m is not None and m.param_value == 4.25
     assert _same_plan(gcs.download_mission(v), second)
     v.close()
+    g.close()
 
 
 def test_param_set_refused_when_the_parameter_directory_does_not_exist(stack_factory, test_dir):
@@ -340,17 +347,21 @@ def test_param_set_refused_when_the_parameter_directory_does_not_exist(stack_fac
     stack.params_file = plain / "params.toml"
     stack.start()
     v = Vehicle(stack.ports.api_remote)
+    g = Vehicle(stack.ports.gcs_remote)
     v.wait_heartbeat(timeout=30)
-    v.texts.clear()
+    g.wait_heartbeat(timeout=30)
+    g.pump()
+    g.texts.clear()
     m = gcs.set_param(v, "MPC_XY_CRUISE", 3.5, REAL32)
     assert m is not None and m.param_value == 5.0, "refused set must echo the default"
-    text = _texts(v)
+    text = _texts(g)
     assert "not saved" in text and "Not a directory" in text, text
     ack, _ = gcs.upload_mission(v, _plan(180))
     assert ack is not None and ack.type == M.MAV_MISSION_ERROR, ack
     got = gcs.download_mission(v)
     assert got is not None and got == []
     v.close()
+    g.close()
 
 
 # -- logs of a killed `airball fly` -----------------------------------------------------------
