@@ -63,6 +63,7 @@ HAMMERED = [
 KILLS = 24
 SEED = 6_2024
 WINDOW = 32          # PARAM_SETs in flight at once (no UDP loss on loopback at this depth)
+DRAIN = 200          # messages read per round of the hammer at most
 
 
 class Pending:
@@ -121,8 +122,16 @@ def _hammer(v, rng, done):
             sent.append(p)
             outstanding.append((p, now))
             _send_set(v, name, value, wire)
-        m = v.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.002)
-        while m is not None:
+        # A bounded drain: recv_match(type=...) would read until the socket is empty, which
+        # never happens while a loaded machine's Python parses slower than the telemetry
+        # arrives; the loop must get back to `done` and the hold FIFO. (What the kernel drops
+        # meanwhile is at worst an acknowledgement, which only widens what is allowed.)
+        for _ in range(DRAIN):
+            m = v.conn.recv_msg()
+            if m is None:
+                break
+            if m.get_type() != "PARAM_VALUE":
+                continue
             name = gcs.param_id(m)
             got = gcs.decode_param(m.param_value, m.param_type)
             # Echoes come in processing order: the answer is to the first outstanding set of
@@ -134,7 +143,9 @@ def _hammer(v, rng, done):
                 acked += 1
                 outstanding = [(p, t) for i, (p, t) in enumerate(outstanding)
                                if i > hit or (i < hit and p.name != name)]
-            m = v.conn.recv_match(type="PARAM_VALUE", blocking=False)
+        else:
+            continue
+        time.sleep(0.001)           # the socket is empty: let the vehicle answer
     return sent
 
 
