@@ -271,6 +271,22 @@ fn a_set_whose_write_fails_is_refused_rolled_back_and_explained() {
         (p.stats().set_unsaved, p.persistence().stats().save_errors),
         (1, 1)
     );
+    // And in the 1 Hz loop-health report: one write done, one failed, one set refused.
+    let health: Vec<(String, i32)> = decoded(&h.advance(1_100_000, 100_000))
+        .into_iter()
+        .filter_map(|(d, m)| match m {
+            MavMessage::NAMED_VALUE_INT(v) if d == Dest::Link(0) => {
+                Some((v.name.to_str().unwrap_or("?").to_owned(), v.value))
+            }
+            _ => None,
+        })
+        .collect();
+    for want in [("SAVE_OK", 1), ("SAVE_FAIL", 1), ("PRM_REFUSE", 1)] {
+        assert!(
+            health.iter().any(|(n, v)| (n.as_str(), *v) == want),
+            "{want:?} not in {health:?}"
+        );
+    }
     // The cause removed, the next set is saved and acknowledged.
     fs::remove_dir(dir.join(".params.toml.tmp")).unwrap();
     h.send(param_set(b"MIS_TAKEOFF_ALT", 6.0));
