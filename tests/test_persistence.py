@@ -104,49 +104,59 @@ def _allowed(name, before, sent):
     return [p.value for p in mine[last_ack:]]
 
 
-def _hammer(v, rng, done):
-    """PARAM_SETs, WINDOW in flight, until `done(acked)` (acked: the number acknowledged so
-    far) says stop; returns every set sent, in order, with its acknowledgement (a PARAM_VALUE
-    echo with the same name and value)."""
-    sent = []
-    outstanding = []          # [(Pending, wall time sent)], in send order
-    acked = 0
-    while not done(acked):
-        now = time.monotonic()
-        # A set unanswered for 0.5 s is taken as lost (it stays unacknowledged; sets held
-        # behind a held save are never answered).
-        outstanding = [(p, t) for p, t in outstanding if now - t < 0.5]
-        while len(outstanding) < WINDOW:
-            name, value, wire = _random_set(rng)
-            p = Pending(name, value)
-            sent.append(p)
-            outstanding.append((p, now))
-            _send_set(v, name, value, wire)
-        # A bounded drain: recv_match(type=...) would read until the socket is empty, which
-        # never happens while a loaded machine's Python parses slower than the telemetry
-        # arrives; the loop must get back to `done` and the hold FIFO. (What the kernel drops
-        # meanwhile is at worst an acknowledgement, which only widens what is allowed.)
-        for _ in range(DRAIN):
-            m = v.conn.recv_msg()
-            if m is None:
-                break
-            if m.get_type() != "PARAM_VALUE":
-                continue
-            name = gcs.param_id(m)
-            got = gcs.decode_param(m.param_value, m.param_type)
-            # Echoes come in processing order: the answer is to the first outstanding set of
-            # that name with that value; earlier sets of the name were processed before it.
-            hit = next((i for i, (p, _) in enumerate(outstanding)
-                        if p.name == name and paramfile.same_value(p.value, got)), None)
-            if hit is not None:
-                outstanding[hit][0].acked = True
-                acked += 1
-                outstanding = [(p, t) for i, (p, t) in enumerate(outstanding)
-                               if i > hit or (i < hit and p.name != name)]
-        else:
-            continue
-        time.sleep(0.001)           # the socket is empty: let the vehicle answer
-    return sent
+class Hammer:
+    """PARAM_SETs, WINDOW in flight, for one round between kills; `sent` lists every set in
+    send order with its acknowledgement (a PARAM_VALUE echo with the same name and value)."""
+
+    def __init__(self, v, rng):
+        self.v, self.rng = v, rng
+        self.sent = []
+        self.by_name = {}         # name → its sets in send order
+        self.matched = {}         # name → index in by_name[name] after the last matched echo
+        self.in_flight = []       # [(Pending, wall time sent)]: pacing only, not matching
+        self.acked = 0
+
+    def _echo(self, name, got):
+        # The vehicle answers the sets of a name in the order they were sent (loopback UDP
+        # does not reorder; it may drop). The echo belongs to the first set of that name after
+        # the last matched one with that value; the sets skipped were processed before it.
+        # A set whose own echo was lost may take a later one's echo: that only marks an
+        # earlier set acknowledged, which allows more values on disk, never fewer. A set that
+        # timed out of `in_flight` stays matchable (its echo may come late).
+        sets = self.by_name.get(name, [])
+        start = self.matched.get(name, 0)
+        hit = next((i for i in range(start, len(sets))
+                    if paramfile.same_value(sets[i].value, got)), None)
+        if hit is not None:
+            sets[hit].acked = True
+            self.acked += 1
+            self.matched[name] = hit + 1
+
+    def run(self, done):
+        """Until `done(acked)` (acknowledged so far this round) says stop."""
+        v = self.v
+        while not done(self.acked):
+            now = time.monotonic()
+            # Unanswered for 0.5 s: lost or held behind a held save; stop waiting for it.
+            self.in_flight = [(p, t) for p, t in self.in_flight if not p.acked and now - t < 0.5]
+            while len(self.in_flight) < WINDOW:
+                name, value, wire = _random_set(self.rng)
+                p = Pending(name, value)
+                self.sent.append(p)
+                self.by_name.setdefault(name, []).append(p)
+                self.in_flight.append((p, now))
+                _send_set(v, name, value, wire)
+            # A bounded drain: recv_match(type=...) would read until the socket is empty,
+            # which never happens while a loaded machine's Python parses slower than the
+            # telemetry arrives; the loop must get back to `done` and the hold FIFO. (What the
+            # kernel drops meanwhile is at worst an acknowledgement: see `_echo`.)
+            for _ in range(DRAIN):
+                m = v.conn.recv_msg()
+                if m is None:
+                    time.sleep(0.001)      # the socket is empty: let the vehicle answer
+                    break
+                if m.get_type() == "PARAM_VALUE":
+                    self._echo(gcs.param_id(m), gcs.decode_param(m.param_value, m.param_type))
 
 
 class SaveHold:
@@ -205,9 +215,8 @@ def test_kill9_during_parameter_saves_never_loses_or_tears_the_file(stack_factor
     for k in range(KILLS):
         # Seeded kill moment: after a seeded number of acknowledged sets.
         target = rng.randint(1, 150)
-        sent = _hammer(v, rng, lambda acked: acked >= target)
-        acked = sum(p.acked for p in sent)
-        assert acked >= target
+        hammer = Hammer(v, rng)
+        hammer.run(lambda acked: acked >= target)
         if k % 2 == 0:
             # Inside a save: arm the hook and keep changing values until a save is held.
             hold.arm()
@@ -219,11 +228,12 @@ def test_kill9_during_parameter_saves_never_loses_or_tears_the_file(stack_factor
                 held.append(hold.held())
                 return held[-1] is not None
 
-            sent += _hammer(v, rng, is_held)
+            hammer.run(is_held)
             assert Path(held[-1]) == tmp, held[-1]
             assert tmp.exists(), f"kill {k}: held save without its temporary file"
             paramfile.read(tmp)            # complete and fsynced before the rename
         stack.autopilot.kill9()
+        sent = hammer.sent
         sent_total += len(sent)
         acked_total += sum(p.acked for p in sent)
         if k % 2 == 0:
