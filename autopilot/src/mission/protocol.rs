@@ -14,6 +14,11 @@
 //! - MISSION_CLEAR_ALL, MISSION_SET_CURRENT; fence (type 1) and rally (type 2) plans are stored
 //!   separately and served back, so MISSION_FENCE/RALLY can be advertised.
 //!   All timing is vehicle (sim) time.
+//! - With a mission file, MISSION_ACK means durable: an accepted plan goes to the vehicle at once
+//!   (deterministic in sim time) and to the save writer thread; its MISSION_ACK is queued in
+//!   the first poll after the write is on disk. A write that fails restores the plans on disk
+//!   (and gives the vehicle its previous mission back), answers every upload waiting for it
+//!   with MAV_MISSION_ERROR and says why in a STATUSTEXT naming the file and the OS error.
 
 use mavlink_ext::airball::{
     MISSION_COUNT_DATA, MISSION_REQUEST_INT_DATA, MavMessage, MavMissionType,
@@ -25,6 +30,8 @@ use crate::link::geo::GeoPoint;
 use crate::link::outbox::{Dest, LinkId, Outbox};
 use crate::link::vehicle::{Severity, VehicleApi};
 use crate::link::wire::Writer;
+
+mod durable;
 
 /// MAV_MISSION_RESULT values used here.
 pub mod result {
@@ -108,8 +115,14 @@ pub struct MissionProtocol {
     stats: MissionStats,
     /// Where accepted plans are stored across restarts.
     file: MissionFile,
-    /// A plan changed since the last [`Self::save_pending`].
-    unsaved: bool,
+    /// A plan changed since the last acknowledgement was queued or registered.
+    changed: bool,
+    /// What the file holds.
+    durable: Plans,
+    /// The snapshot the write in flight is writing.
+    in_flight: Option<Plans>,
+    /// MISSION_ACKs waiting for a write.
+    pending: Vec<durable::PendingAck>,
 }
 
 fn mav_type(t: MissionType) -> MavMissionType {
@@ -138,7 +151,10 @@ impl MissionProtocol {
             current_due: false,
             stats: MissionStats::default(),
             file: MissionFile::disabled(),
-            unsaved: false,
+            changed: false,
+            durable: Default::default(),
+            in_flight: None,
+            pending: Vec::new(),
         }
     }
 
@@ -158,18 +174,9 @@ impl MissionProtocol {
             }
         }
         // What was read is what is on disk.
-        self.unsaved = false;
+        self.durable = self.plans.clone();
+        self.changed = false;
         self.current_due = false;
-    }
-
-    /// Write the plans to the file if one changed since the last call. The caller runs this
-    /// before it sends its outbox, so that a MISSION_ACK accepting a plan leaves only once the
-    /// plan is on disk. Returns the error text when the write failed.
-    pub fn save_pending(&mut self) -> Option<String> {
-        if !std::mem::take(&mut self.unsaved) {
-            return None;
-        }
-        self.file.save(&self.plans).err()
     }
 
     /// The mission file (path, counters).
@@ -258,7 +265,7 @@ impl MissionProtocol {
         self.upload = None;
         if count == 0 {
             let code = self.commit(t, Vec::new(), vehicle);
-            ack(out, link, src, code, type_raw, 0);
+            self.answer(link, src, code, type_raw, out);
             return;
         }
         if count > self.cfg.capacity {
@@ -293,8 +300,7 @@ impl MissionProtocol {
         self.ids[t.index()] = plan_crc(&items);
         self.plans[t.index()] = items;
         self.current_due = true;
-        self.unsaved = true;
-        self.stats.uploads_accepted += 1;
+        self.changed = true;
         result::ACCEPTED
     }
 
@@ -351,7 +357,7 @@ impl MissionProtocol {
         }
         let items = self.upload.take().map(|u| u.items).unwrap_or_default();
         let code = self.commit(t, items, vehicle);
-        ack(out, link, src, code, t.wire(), self.plan_id(t));
+        self.answer(link, src, code, t.wire(), out);
     }
 
     /// MISSION_REQUEST_LIST: announce the stored plan.
@@ -439,7 +445,7 @@ impl MissionProtocol {
                 code = result::DENIED;
             }
         }
-        ack(out, link, src, code, type_raw, 0);
+        self.answer(link, src, code, type_raw, out);
     }
 
     /// MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: true when the vehicle switched.
