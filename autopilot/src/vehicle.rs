@@ -18,7 +18,9 @@ use crate::commander::{
     descend,
 };
 use crate::control::{SmcConfig, SmcController, SmcStatus};
-use crate::estimator::{Estimator, EstimatorConfig};
+use crate::estimator::{
+    Estimator, EstimatorConfig, EstimatorCounters, EstimatorStatus, MOCAP_FAILED_TEXT,
+};
 use crate::guidance::land_detector::{LandDetector, LandDetectorConfig};
 use crate::guidance::mission_exec::NavItem;
 use crate::guidance::offboard::{AttitudeTarget, OffboardInputs, PositionTarget, Stamped};
@@ -277,6 +279,16 @@ impl Vehicle {
         self.counters
     }
 
+    /// The estimator's event counters (fusions, refusals, resets, failures).
+    pub fn estimator_counters(&self) -> EstimatorCounters {
+        self.estimator.counters()
+    }
+
+    /// The estimator's internals (uncertainties, biases, aiding sources).
+    pub fn estimator_status(&self) -> EstimatorStatus {
+        self.estimator.status()
+    }
+
     /// Faults found this flight and the health stage's state.
     pub fn health(&self) -> &HealthStatus {
         &self.health
@@ -447,7 +459,13 @@ impl Vehicle {
         );
 
         // estimator
+        let mocap_failures = self.estimator.counters().mocap_failures;
         let estimate = self.estimator.update(inputs);
+        if self.estimator.counters().mocap_failures > mocap_failures {
+            // Every pose contradicts the estimate: the position is invalid from this tick on
+            // (the commander's position-loss failsafe follows); say why.
+            self.commander.estimator_failure(MOCAP_FAILED_TEXT);
+        }
         // Without a position the landing is flown on height alone (PX4's Descend).
         let flown = if armed && !estimate.position_valid {
             descend::altitude_only(&estimate, &reference)

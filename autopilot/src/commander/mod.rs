@@ -420,6 +420,13 @@ impl Commander {
         }
     }
 
+    /// The estimator declared an aiding source contradictory (its position estimate is now
+    /// invalid): report it (STATUSTEXT severity CRITICAL). The action is the position-loss
+    /// failsafe of [`Commander::update`], which sees the invalid estimate.
+    pub fn estimator_failure(&mut self, text: &'static str) {
+        self.record(Event::Critical(text));
+    }
+
     /// A failsafe decided outside the commander (health stage): record it and act, unless the
     /// action would change nothing (already in that mode, or disarmed).
     pub fn failsafe(&mut self, action: FailsafeAction, why: &'static str) {

@@ -47,6 +47,18 @@ pub struct EstimatorConfig {
     pub mocap_timeout_s: f64,
     /// EKF_MOCAP_GATE: innovation gate [σ]. Default 5.
     pub mocap_gate_sigma: f64,
+    /// EKF_MOCAP_RST_T: mocap refused by the gate without a break this long [s] re-initialises
+    /// the refused axes from the recent mocap track: position *and* velocity (a quadratic fit
+    /// of the innovations), attitude if it was refused too, as PX4 EKF2 resets its states to
+    /// an aiding source whose fusion times out. Default 0.1 (10 poses at 100 Hz).
+    pub mocap_reset_s: f64,
+    /// EKF_MOCAP_FAIL_T: refusals that do not clear this long [s] (no unbroken run of
+    /// EKF_MOCAP_RST_T fused since the first refusal) declare mocap contradictory: it is no
+    /// longer a position fix, the position estimate is invalid (the commander's
+    /// position-loss failsafe) until mocap has been fused without a break this long again, or
+    /// GPS takes over. Default 0.4: three re-initialisations, and shorter than EKF_POS_TOUT, so
+    /// that a source refused outright is reported as such before its fix times out.
+    pub mocap_fail_s: f64,
 
     /// EKF_GPS_P_NOISE: minimum GPS position noise, 1σ [m] (the reported accuracy is used
     /// when larger, as PX4 does). Default 0.3.
@@ -106,6 +118,8 @@ impl Default for EstimatorConfig {
             mocap_delay_s: 0.010,
             mocap_timeout_s: 0.2,
             mocap_gate_sigma: 5.0,
+            mocap_reset_s: 0.1,
+            mocap_fail_s: 0.4,
             gps_pos_noise_m: 0.3,
             gps_vel_noise_m_s: 0.05,
             gps_delay_s: 0.0,
@@ -226,6 +240,8 @@ pub const PARAMS: &[ParamSpec] = &[
     param!("EKF_MOCAP_DELAY", "s", 0.0, 0.2, mocap_delay_s),
     param!("EKF_MOCAP_TOUT", "s", 0.01, 10.0, mocap_timeout_s),
     param!("EKF_MOCAP_GATE", "sigma", 1.0, 1e3, mocap_gate_sigma),
+    param!("EKF_MOCAP_RST_T", "s", 0.02, 10.0, mocap_reset_s),
+    param!("EKF_MOCAP_FAIL_T", "s", 0.05, 60.0, mocap_fail_s),
     param!("EKF_GPS_P_NOISE", "m", 0.01, 100.0, gps_pos_noise_m),
     param!("EKF_GPS_V_NOISE", "m/s", 0.001, 10.0, gps_vel_noise_m_s),
     param!("EKF_GPS_DELAY", "s", 0.0, 0.2, gps_delay_s),

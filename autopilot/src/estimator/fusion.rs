@@ -7,10 +7,10 @@
 
 use nalgebra::{Matrix3, Vector3, Vector6};
 
-use super::attitude::{AttCorrection, rotation_vector, skew};
+use super::attitude::{AttCorrection, skew};
 use super::position::PosCorrection;
 use super::{Estimator, MAX_DV_WINDOW_S, REALIGN_AFTER_REJECTS, is_finite3, within};
-use crate::types::{BaroSample, GpsSample, MagSample, MocapSample, SensorInputs};
+use crate::types::{BaroSample, GpsSample, MagSample, SensorInputs};
 
 /// Time constant of the barometer reference while another sensor fixes height [s].
 const BARO_REF_TAU_S: f64 = 5.0;
@@ -25,7 +25,7 @@ const VERTICAL_BIAS_ONLY: [bool; 3] = [false, false, true];
 /// Gate for the fallback attitude sensors (accel tilt, mag heading) [σ].
 const FALLBACK_GATE_SIGMA: f64 = 10.0;
 
-fn secs(us: u64) -> f64 {
+pub(super) fn secs(us: u64) -> f64 {
     us as f64 * 1e-6
 }
 
@@ -71,7 +71,7 @@ impl Estimator {
     }
 
     /// Apply an attitude correction found at `t_meas` to the state and the history since then.
-    fn correct_attitude(&mut self, c: &AttCorrection, t_meas: u64, now: u64) {
+    pub(super) fn correct_attitude(&mut self, c: &AttCorrection, t_meas: u64, now: u64) {
         let r_bias = self.att.q_ned_frd * c.dbias_frd;
         self.history.correct_since(t_meas, |s| {
             let back = secs(now.saturating_sub(s.time_us));
@@ -81,7 +81,7 @@ impl Estimator {
     }
 
     /// Apply a position-filter correction to the bias and to the history since `t_meas`.
-    fn correct_position(&mut self, c: &PosCorrection, t_meas: u64, now: u64) {
+    pub(super) fn correct_position(&mut self, c: &PosCorrection, t_meas: u64, now: u64) {
         // The filter's bias is the NED component of a body-frame bias.
         self.accel_bias_frd += self.att.q_ned_frd.inverse_transform_vector(&c.dbias_ned);
         self.history.correct_since(t_meas, |s| {
@@ -89,79 +89,6 @@ impl Estimator {
             s.p_ned += c.dp_ned - c.dv_ned * back - c.dbias_ned * (0.5 * back * back);
             s.v_ned += c.dv_ned + c.dbias_ned * back;
         });
-    }
-
-    fn fuse_mocap(&mut self, m: &MocapSample, now: u64) {
-        let cfg = self.cfg;
-        let t = if cfg.mocap_stamped {
-            m.time_us.min(now)
-        } else {
-            now.saturating_sub((cfg.mocap_delay_s * 1e6) as u64)
-        };
-        let Some(snap) = self.history.at(t) else {
-            self.counters.mocap_late += 1;
-            return;
-        };
-        let delay = secs(now - t);
-        if !self.mocap_aligned {
-            // First pose (or after a run of refusals): take it, carried over to now.
-            let dq = m.q_ned_frd * snap.q_ned_frd.inverse();
-            let dp = m.p_ned - snap.p_ned;
-            self.att
-                .reset_attitude(dq * self.att.q_ned_frd, cfg.mocap_att_noise_rad);
-            for i in 0..3 {
-                self.pos
-                    .reset_axis(i, self.pos.p_ned[i] + dp[i], cfg.mocap_pos_noise_m, None);
-            }
-            self.history.correct_since(t, |s| {
-                s.q_ned_frd = dq * s.q_ned_frd;
-                s.p_ned += dp;
-            });
-            self.mocap_aligned = true;
-            self.mocap_rejects = 0;
-            self.counters.mocap_aligns += 1;
-            self.rebase_baro();
-            self.mark_mocap(t);
-            return;
-        }
-        // Attitude, world-frame residual at the measurement time.
-        let z = rotation_vector(&(m.q_ned_frd * snap.q_ned_frd.inverse()));
-        let h_bias = snap.q_ned_frd.to_rotation_matrix().into_inner() * delay;
-        let r = Vector3::repeat(cfg.mocap_att_noise_rad.powi(2));
-        let att = self
-            .att
-            .update3(&z, &Matrix3::identity(), &h_bias, &r, cfg.mocap_gate_sigma);
-        if let Some(c) = &att {
-            self.correct_attitude(c, t, now);
-        }
-        // Position against the (now corrected) history.
-        let snap = self.history.at(t).unwrap_or(snap);
-        let z = m.p_ned - snap.p_ned;
-        let h = Vector3::new(1.0, -delay, -0.5 * delay * delay);
-        let r = Vector3::repeat(cfg.mocap_pos_noise_m.powi(2));
-        let pos = self
-            .pos
-            .update(&z, &h, &r, [true; 3], [true; 3], cfg.mocap_gate_sigma);
-        if let Some(c) = &pos {
-            self.correct_position(c, t, now);
-        }
-        if att.is_some() && pos.is_some() {
-            self.mocap_rejects = 0;
-            self.counters.mocap_fused += 1;
-            self.mark_mocap(t);
-        } else {
-            self.counters.mocap_rejected += 1;
-            self.mocap_rejects += 1;
-            if self.mocap_rejects >= REALIGN_AFTER_REJECTS {
-                self.mocap_aligned = false;
-            }
-        }
-    }
-
-    fn mark_mocap(&mut self, t: u64) {
-        self.last_mocap_us = Some(t);
-        self.last_pos_fix_us = Some(t);
-        self.last_att_fix_us = Some(t);
     }
 
     /// Track how long GPS has been arriving without a break longer than EKF_POS_TOUT.
@@ -325,7 +252,7 @@ impl Estimator {
     }
 
     /// Re-reference the barometer to the current height after a position re-alignment.
-    fn rebase_baro(&mut self) {
+    pub(super) fn rebase_baro(&mut self) {
         self.baro_gps_samples = 0;
         if let Some(alt) = self.last_baro_alt_m {
             self.baro_ref_m = Some(alt + self.pos.p_ned.z);

@@ -12,6 +12,9 @@
 //!   barometric altitude without mocap;
 //! - [`history`]: a ring of past states so that delayed measurements (mocap 10 ms late) are
 //!   compared with the state at their measurement time;
+//! - [`mocap`]: mocap gating and supervision: persistent refusals re-initialise position and
+//!   velocity from the recent mocap track, refusals that do not clear declare mocap failed and
+//!   the position invalid (PX4 EKF2's aiding-source timeouts and resets);
 //! - [`config`]: noise figures, gates, timeouts and their `EKF_*` parameter names.
 //!
 //! Frames: the local NED frame is the mocap frame; GPS arrives already mapped to local NED about
@@ -22,15 +25,18 @@ pub mod attitude;
 pub mod config;
 mod fusion;
 pub mod history;
+mod mocap;
 pub mod position;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
 pub use config::{ConfigError, EstimatorConfig, PARAMS, ParamSpec};
+pub use mocap::MOCAP_FAILED_TEXT;
 
 use crate::types::{Estimate, SensorInputs};
 use attitude::AttitudeFilter;
 use history::{History, Snapshot};
+use mocap::MocapMonitor;
 use position::PositionFilter;
 
 /// Longest IMU gap bridged by propagation [µs]; a longer one restarts the estimator.
@@ -47,7 +53,7 @@ const INIT_MAG_YAW_SIGMA_RAD: f64 = 0.2;
 const INIT_NO_YAW_SIGMA_RAD: f64 = std::f64::consts::PI;
 /// Longest window between GPS fixes used for the delta-velocity tilt correction [s].
 const MAX_DV_WINDOW_S: f64 = 0.5;
-/// Consecutive refused fixes from one source after which the filter re-aligns to it.
+/// Consecutive refused GPS fixes after which the filter re-aligns to GPS.
 const REALIGN_AFTER_REJECTS: u32 = 10;
 
 /// Event counters since construction (kept across [`Estimator::reset`]).
@@ -71,8 +77,16 @@ pub struct EstimatorCounters {
     pub mocap_rejected: u64,
     /// Mocap poses older than the history.
     pub mocap_late: u64,
-    /// Re-alignments to mocap (first pose, after a run of refusals).
+    /// Alignments to the first mocap pose.
     pub mocap_aligns: u64,
+    /// Re-initialisations from the mocap track after refusals lasting EKF_MOCAP_RST_T.
+    pub mocap_resets: u64,
+    /// Re-initialisations not made: the track was too short or contradicted itself.
+    pub mocap_reset_refused: u64,
+    /// Times mocap was declared contradictory (refusals not cleared in EKF_MOCAP_FAIL_T).
+    pub mocap_failures: u64,
+    /// Times a mocap failure cleared (fused without a break for EKF_MOCAP_FAIL_T).
+    pub mocap_recoveries: u64,
     /// GPS fixes fused.
     pub gps_fused: u64,
     /// GPS fixes refused by the gate.
@@ -108,6 +122,10 @@ pub struct EstimatorStatus {
     pub mocap_active: bool,
     /// GPS fused within EKF_POS_TOUT.
     pub gps_active: bool,
+    /// Mocap declared contradictory: not a position fix (see [`mocap`]).
+    pub mocap_failed: bool,
+    /// Length of the current unbroken run of mocap refusals [s] (0 while fusing).
+    pub mocap_rejecting_s: f64,
     /// Magnetic declination in use [rad] (learnt with mocap, else EKF_MAG_DECL).
     pub mag_declination_rad: f64,
 }
@@ -125,8 +143,8 @@ pub struct Estimator {
     gyro_frd: Vector3<f64>,
     mocap_aligned: bool,
     gps_aligned: bool,
-    mocap_rejects: u32,
     gps_rejects: u32,
+    mocap_mon: MocapMonitor,
     last_mocap_us: Option<u64>,
     last_gps_us: Option<u64>,
     /// Start and latest receipt [µs] of the current unbroken run of finite GPS fixes.
@@ -158,8 +176,8 @@ impl Estimator {
             gyro_frd: Vector3::zeros(),
             mocap_aligned: false,
             gps_aligned: false,
-            mocap_rejects: 0,
             gps_rejects: 0,
+            mocap_mon: MocapMonitor::new(),
             last_mocap_us: None,
             last_gps_us: None,
             gps_run_us: None,
@@ -217,6 +235,8 @@ impl Estimator {
             accel_bias_frd: self.accel_bias_frd,
             mocap_active: self.mocap_recent(now),
             gps_active: within(self.last_gps_us, now, self.cfg.pos_timeout_s),
+            mocap_failed: self.mocap_mon.failed,
+            mocap_rejecting_s: self.mocap_mon.rejecting_s(now),
             mag_declination_rad: self.declination_rad(),
         }
     }
@@ -401,3 +421,6 @@ fn within(last: Option<u64>, now: u64, window_s: f64) -> bool {
 fn is_finite3(v: &Vector3<f64>) -> bool {
     v.iter().all(|x| x.is_finite())
 }
+
+#[cfg(test)]
+mod mocap_tests;

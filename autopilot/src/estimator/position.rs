@@ -39,6 +39,15 @@ impl PosCorrection {
     }
 }
 
+/// The outcome of an innovation gate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InnovationTest {
+    /// Normalised innovation `zᵢ²/sᵢ` per axis (0 on axes not measured).
+    pub ratio: Vector3<f64>,
+    /// The summed ratio is within gate² × (axes measured).
+    pub passed: bool,
+}
+
 /// Per-axis (p, v, b) covariances.
 #[derive(Debug, Clone)]
 pub struct PositionFilter {
@@ -121,21 +130,14 @@ impl PositionFilter {
         learn_bias: [bool; 3],
         gate_sigma: f64,
     ) -> Option<PosCorrection> {
+        if !self.innovation_test(z, h, r, axes, gate_sigma)?.passed {
+            return None;
+        }
         let mut ph = [Vector3::zeros(); 3];
         let mut s = [0.0; 3];
-        let mut nis = 0.0;
-        let mut n = 0.0;
         for i in (0..3).filter(|&i| axes[i]) {
             ph[i] = self.cov[i] * h;
             s[i] = h.dot(&ph[i]) + r[i];
-            if s[i].is_nan() || s[i] <= 0.0 || !z[i].is_finite() {
-                return None;
-            }
-            nis += z[i] * z[i] / s[i];
-            n += 1.0;
-        }
-        if n == 0.0 || !nis.is_finite() || nis > gate_sigma * gate_sigma * n {
-            return None;
         }
         let mut c = PosCorrection::zero();
         for i in (0..3).filter(|&i| axes[i]) {
@@ -157,6 +159,37 @@ impl PositionFilter {
         self.p_ned += c.dp_ned;
         self.v_ned += c.dv_ned;
         Some(c)
+    }
+
+    /// The innovation test of [`PositionFilter::update`] without the update: per-axis normalised
+    /// innovations `zᵢ²/sᵢ` (0 on axes not measured) and whether their sum passes the gate.
+    /// None for a degenerate measurement (non-finite, or a non-positive innovation variance).
+    pub fn innovation_test(
+        &self,
+        z: &Vector3<f64>,
+        h: &Vector3<f64>,
+        r: &Vector3<f64>,
+        axes: [bool; 3],
+        gate_sigma: f64,
+    ) -> Option<InnovationTest> {
+        let mut ratio = Vector3::zeros();
+        let mut n = 0.0;
+        for i in (0..3).filter(|&i| axes[i]) {
+            let s = h.dot(&(self.cov[i] * h)) + r[i];
+            if s.is_nan() || s <= 0.0 || !z[i].is_finite() {
+                return None;
+            }
+            ratio[i] = z[i] * z[i] / s;
+            n += 1.0;
+        }
+        let nis = ratio.sum();
+        if n == 0.0 || !nis.is_finite() {
+            return None;
+        }
+        Some(InnovationTest {
+            ratio,
+            passed: nis <= gate_sigma * gate_sigma * n,
+        })
     }
 
     /// Position 1σ per axis [m].
