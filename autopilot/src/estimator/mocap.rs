@@ -42,8 +42,8 @@ const TRACK_CONSISTENT_SIGMAS: f64 = 3.0;
 /// Smallest velocity 1σ after a re-initialisation [m/s]: later poses refine it quickly.
 const MIN_RESET_VEL_SIGMA_M_S: f64 = 0.05;
 
-/// STATUSTEXT (critical) when mocap is declared contradictory.
-pub const MOCAP_FAILED_TEXT: &str = "Position estimate invalid: mocap innovations rejected";
+/// STATUSTEXT (critical) when mocap is declared contradictory (one 50-byte chunk).
+pub const MOCAP_FAILED_TEXT: &str = "Position invalid: mocap innovations rejected";
 
 /// The supervision state of the mocap source.
 #[derive(Debug, Clone)]

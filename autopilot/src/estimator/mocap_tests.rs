@@ -245,6 +245,7 @@ fn a_mocap_that_stays_contradictory_invalidates_the_position() {
     assert_eq!(c.mocap_resets, 0, "re-initialised from garbage");
     assert!(c.mocap_reset_refused > 0);
     assert!(s.est.status().mocap_failed && !s.est.status().mocap_active);
+    assert!(super::MOCAP_FAILED_TEXT.len() <= 50, "one STATUSTEXT chunk");
 
     // Good poses again: fused for EKF_MOCAP_FAIL_T without a break, the failure clears.
     let good_us = s.now_us;
