@@ -274,6 +274,19 @@ fn run() -> Result<ExitCode> {
         rt.deadline_misses,
         rt.vehicle.counters().sensor_dropouts,
     );
+    let c = rt.vehicle.estimator_counters();
+    println!(
+        "airball-autopilot: estimator: mocap fused {} refused {} resets {} (refused {}) failures {} recoveries {}; GPS fused {} refused {}; restarts {}",
+        c.mocap_fused,
+        c.mocap_rejected,
+        c.mocap_resets,
+        c.mocap_reset_refused,
+        c.mocap_failures,
+        c.mocap_recoveries,
+        c.gps_fused,
+        c.gps_rejected,
+        c.resets,
+    );
     Ok(ExitCode::SUCCESS)
 }
 

@@ -221,3 +221,28 @@ fn a_takeoff_altitude_out_of_range_is_refused() {
     .unwrap();
     assert_eq!(c.mode(), FlightMode::Takeoff);
 }
+
+#[test]
+fn an_estimator_failure_is_reported_critical_and_the_position_loss_lands() {
+    let mut c = Commander::new(CommanderConfig::default());
+    let mut ctx = ok_ctx();
+    ctx.last_offboard_us = Some(0);
+    c.request(0, Request::SetMode(FlightMode::Offboard), &ctx)
+        .expect("offboard");
+    c.request(0, Request::Arm { force: false }, &ctx)
+        .expect("arm");
+    ctx.landed = false;
+    c.update(4_000, &ctx);
+    c.take_events().for_each(drop);
+    c.estimator_failure("Position invalid: mocap innovations rejected");
+    ctx.position_valid = false;
+    c.update(8_000, &ctx);
+    let events: Vec<_> = c.take_events().collect();
+    assert_eq!(
+        events[0],
+        Event::Critical("Position invalid: mocap innovations rejected")
+    );
+    assert!(events.contains(&Event::Failsafe("position estimate lost: landing")));
+    assert_eq!(c.mode(), FlightMode::Land);
+    assert!(c.armed());
+}
