@@ -258,3 +258,66 @@ fn contradictory_mocap_is_reported_and_the_vehicle_lands() {
     assert_eq!(c.mocap_failures, 1);
     assert_eq!(c.mocap_resets, 0, "re-initialised from garbage");
 }
+
+/// With GPS, garbage mocap: reported, the commander lands (the position was invalid the
+/// moment mocap failed), and GPS, not the garbage, carries the landing.
+#[test]
+fn contradictory_mocap_with_gps_lands_on_gps() {
+    let (mut rig, hover) = hovering(34);
+    let mut rng = SmallRng::seed_from_u64(6);
+    let t0 = rig.now_us();
+    let mut events = Vec::new();
+    let mut drift_max: f64 = 0.0;
+    let mut tilt_max: f64 = 0.0;
+    let mut est_err_max: f64 = 0.0;
+    let mut valid_again_at = None;
+    let mut failed_at = None;
+    while rig.now_us() < t0 + 12_000_000 && rig.vehicle.armed() {
+        let now = rig.now_us();
+        rig.vehicle
+            .set_pose_target(now, PoseReference::hold(hover, UnitQuaternion::identity()));
+        rig.sim.step_n(SUBSTEPS);
+        let frame = rig.sim.sample_sensors();
+        let mut inputs = to_inputs(&Home::default(), &frame);
+        if let Some(m) = &mut inputs.mocap {
+            m.p_ned += Vector3::from_fn(|_, _| rng.gen_range(-0.5..0.5));
+        }
+        let out = rig.vehicle.step(frame.time_us, &inputs);
+        rig.sim
+            .set_command(&ActuatorCommand::from_controls(&out.to_controls()));
+        events.extend(rig.vehicle.take_events());
+        let t = (frame.time_us - t0) as f64 * 1e-6;
+        let est = rig.vehicle.status().estimate;
+        if rig.vehicle.estimator_status().mocap_failed {
+            failed_at.get_or_insert(t);
+        }
+        if failed_at.is_some() && est.position_valid {
+            valid_again_at.get_or_insert(t);
+        }
+        let truth = rig.truth();
+        if est.position_valid {
+            est_err_max = est_err_max.max((est.p_ned - truth.p_ned).norm());
+        }
+        tilt_max = tilt_max.max(tilt_deg(&truth.q_ned_frd));
+        drift_max = drift_max.max((truth.p_ned.xy() - hover.xy()).norm());
+    }
+    let c = rig.vehicle.estimator_counters();
+    println!(
+        "garbage mocap + GPS: failed at {failed_at:?} s, position valid again (GPS) at \
+         {valid_again_at:?} s, estimate error max while valid {est_err_max:.2} m, drift max \
+         {drift_max:.2} m, tilt max {tilt_max:.1}°, armed {} mode {:?}; {c:?}\n{events:?}",
+        rig.vehicle.armed(),
+        rig.vehicle.mode()
+    );
+    assert!(
+        events.contains(&Event::Critical(MOCAP_FAILED_TEXT)),
+        "{events:?}"
+    );
+    assert!(
+        events.contains(&Event::ModeChanged(FlightMode::Land)),
+        "{events:?}"
+    );
+    assert!(valid_again_at.is_some(), "GPS never took over");
+    assert!(!rig.vehicle.armed(), "did not land and disarm");
+    assert!(est_err_max < 1.0 && drift_max < 1.5 && tilt_max < 10.0);
+}

@@ -20,8 +20,11 @@
 //! 3. refusals that do not clear within `EKF_MOCAP_FAIL_T` (no unbroken run of
 //!    `EKF_MOCAP_RST_T` fused) declare mocap failed: it stops being a position fix, so the
 //!    position estimate goes invalid at once (the commander's position-loss failsafe), GPS
-//!    and the barometer take over as after a mocap dropout, and the failure clears only after
-//!    mocap has been fused without a break for `EKF_MOCAP_FAIL_T`.
+//!    and the barometer take over as after a mocap dropout. A failed source is only tested
+//!    against the estimate, not fused (garbage may pass a gate widened by dead reckoning or
+//!    GPS); it is re-initialised from its track only while GPS is not the fix, and the failure
+//!    clears after its poses pass the gate without a break for `EKF_MOCAP_FAIL_T` *and* fit
+//!    one smooth track, which then re-aligns the estimate.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -100,6 +103,15 @@ impl MocapMonitor {
     }
 }
 
+/// Why a track was not fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TrackRefusal {
+    /// Too few poses, or too short a window.
+    TooShort,
+    /// The fit does not explain the poses: they contradict each other or the IMU.
+    Inconsistent,
+}
+
 /// A fit of the innovations of a mocap track about its last pose.
 struct TrackFit {
     /// Position error at the last pose [m] and its 1σ.
@@ -154,36 +166,62 @@ impl Estimator {
         let z = m.p_ned - snap.p_ned;
         let h = Vector3::new(1.0, -delay, -0.5 * delay * delay);
         let r = Vector3::repeat(cfg.mocap_pos_noise_m.powi(2));
-        let pos = self
-            .pos
-            .update(&z, &h, &r, [true; 3], [true; 3], cfg.mocap_gate_sigma);
-        if let Some(c) = &pos {
-            self.correct_position(c, t, now);
-        }
-        if att.is_some() && pos.is_some() {
-            self.mocap_fused(t);
+        let pos_ok = if self.mocap_mon.failed {
+            // A failed source is only tested: it must agree for EKF_MOCAP_FAIL_T before it
+            // moves the estimate again (garbage may pass a gate widened by dead reckoning or
+            // GPS, and must not be fused when it does).
+            self.pos
+                .innovation_test(&z, &h, &r, [true; 3], cfg.mocap_gate_sigma)
+                .is_some_and(|x| x.passed)
         } else {
-            self.mocap_refused(m, t, now, att.is_none(), pos.is_none());
+            let pos = self
+                .pos
+                .update(&z, &h, &r, [true; 3], [true; 3], cfg.mocap_gate_sigma);
+            if let Some(c) = &pos {
+                self.correct_position(c, t, now);
+            }
+            pos.is_some()
+        };
+        if att.is_some() && pos_ok {
+            self.mocap_fused(m, t, now);
+        } else {
+            self.mocap_refused(m, t, now, att.is_none(), !pos_ok);
         }
     }
 
-    fn mocap_fused(&mut self, t: u64) {
+    fn mocap_fused(&mut self, m: &MocapSample, t: u64, now: u64) {
         let cfg = self.cfg;
         let mon = &mut self.mocap_mon;
-        self.counters.mocap_fused += 1;
+        if !mon.failed {
+            self.counters.mocap_fused += 1;
+        }
         mon.reject_since_us = None;
         mon.att_refused = false;
         mon.pos_refused = false;
-        let clean_s = secs(t.saturating_sub(*mon.clean_since_us.get_or_insert(t)));
+        let since = *mon.clean_since_us.get_or_insert(t);
+        let clean_s = secs(t.saturating_sub(since));
         if clean_s >= cfg.mocap_reset_s {
             mon.episode_since_us = None;
         }
-        if mon.failed && clean_s >= cfg.mocap_fail_s {
-            mon.failed = false;
-            self.counters.mocap_recoveries += 1;
+        if self.mocap_mon.failed {
+            // Passing the gate is not enough (dead reckoning widens it until garbage passes):
+            // the poses of the run must fit one smooth track (checked over the state history
+            // at every pose), which then re-aligns the estimate. Otherwise the run starts over.
+            let consistent = !matches!(
+                self.fit_mocap_track(since, t),
+                Err(TrackRefusal::Inconsistent)
+            );
+            if !consistent {
+                self.mocap_mon.clean_since_us = Some(t);
+            } else if clean_s >= cfg.mocap_fail_s
+                && self.reset_to_mocap_track(m, since, t, now, false, false)
+            {
+                self.mocap_mon.failed = false;
+                self.counters.mocap_recoveries += 1;
+            }
         }
         if self.mocap_mon.failed {
-            // Fused, but not trusted as a position fix until the failure clears.
+            // Its attitude fused; its position agrees but is not a fix until the failure clears.
             self.last_att_fix_us = Some(t);
         } else {
             self.mark_mocap(t);
@@ -201,7 +239,13 @@ impl Estimator {
         let episode_start = *mon.episode_since_us.get_or_insert(t);
         if secs(t.saturating_sub(run_start)) >= cfg.mocap_reset_s {
             let (att_refused, pos_refused) = (mon.att_refused, mon.pos_refused);
-            if self.reset_to_mocap_track(m, run_start, t, now, att_refused, pos_refused) {
+            // Once GPS has taken over from a failed mocap, mocap has to agree with it; it does
+            // not pull the estimate away by a reset.
+            let gps_fix =
+                self.mocap_mon.failed && super::within(self.last_gps_us, now, cfg.pos_timeout_s);
+            if gps_fix {
+                self.counters.mocap_reset_refused += 1;
+            } else if self.reset_to_mocap_track(m, run_start, t, now, att_refused, pos_refused) {
                 self.counters.mocap_resets += 1;
             } else {
                 self.counters.mocap_reset_refused += 1;
@@ -247,7 +291,7 @@ impl Estimator {
         att_refused: bool,
         pos_refused: bool,
     ) -> bool {
-        let Some(fit) = self.fit_mocap_track(since_us, t_last) else {
+        let Ok(fit) = self.fit_mocap_track(since_us, t_last) else {
             return false;
         };
         if att_refused {
@@ -287,9 +331,9 @@ impl Estimator {
     }
 
     /// Least-squares fit `r(τ) = a + bτ + cτ²` of the innovations of the poses since
-    /// `since_us` against the state history, τ about `t_last`. None when there are too few
+    /// `since_us` against the state history, τ about `t_last`; refused when there are too few
     /// poses, the window is too short, or the fit does not explain the track.
-    fn fit_mocap_track(&self, since_us: u64, t_last: u64) -> Option<TrackFit> {
+    fn fit_mocap_track(&self, since_us: u64, t_last: u64) -> Result<TrackFit, TrackRefusal> {
         let mut ata = Matrix3::zeros();
         let mut atr = [Vector3::zeros(); 3];
         let mut n = 0usize;
@@ -310,9 +354,9 @@ impl Estimator {
         }
         let span_s = secs(t_last.saturating_sub(oldest));
         if n < MIN_TRACK_POSES || span_s < MIN_TRACK_SPAN_S {
-            return None;
+            return Err(TrackRefusal::TooShort);
         }
-        let inv = ata.try_inverse()?;
+        let inv = ata.try_inverse().ok_or(TrackRefusal::TooShort)?;
         let coef: [Vector3<f64>; 3] = [inv * atr[0], inv * atr[1], inv * atr[2]];
         // Expected residual: mocap noise plus the accelerometer noise (at full vibration)
         // integrated twice over the window.
@@ -334,7 +378,7 @@ impl Estimator {
                 .sum();
             let rms = (sq / n as f64).sqrt();
             if !rms.is_finite() || rms > TRACK_CONSISTENT_SIGMAS * expected {
-                return None;
+                return Err(TrackRefusal::Inconsistent);
             }
             let sigma = rms.max(c.mocap_pos_noise_m);
             fit.dp[i] = coef[i].x;
@@ -342,7 +386,7 @@ impl Estimator {
             fit.dp_sigma[i] = sigma * inv[(0, 0)].max(0.0).sqrt();
             fit.dv_sigma[i] = sigma * inv[(1, 1)].max(0.0).sqrt();
         }
-        Some(fit)
+        Ok(fit)
     }
 
     fn mark_mocap(&mut self, t: u64) {
