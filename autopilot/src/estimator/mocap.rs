@@ -214,7 +214,9 @@ impl Estimator {
             if !consistent {
                 self.mocap_mon.clean_since_us = Some(t);
             } else if clean_s >= cfg.mocap_fail_s
-                && self.reset_to_mocap_track(m, since, t, now, false, false)
+                && self
+                    .reset_to_mocap_track(m, since, t, now, false, false)
+                    .is_ok()
             {
                 self.mocap_mon.failed = false;
                 self.counters.mocap_recoveries += 1;
@@ -243,12 +245,16 @@ impl Estimator {
             // not pull the estimate away by a reset.
             let gps_fix =
                 self.mocap_mon.failed && super::within(self.last_gps_us, now, cfg.pos_timeout_s);
-            if gps_fix {
-                self.counters.mocap_reset_refused += 1;
-            } else if self.reset_to_mocap_track(m, run_start, t, now, att_refused, pos_refused) {
-                self.counters.mocap_resets += 1;
+            let outcome = if gps_fix {
+                Err(TrackRefusal::Inconsistent)
             } else {
-                self.counters.mocap_reset_refused += 1;
+                self.reset_to_mocap_track(m, run_start, t, now, att_refused, pos_refused)
+            };
+            match outcome {
+                Ok(()) => self.counters.mocap_resets += 1,
+                Err(TrackRefusal::Inconsistent) => self.counters.mocap_reset_refused += 1,
+                // A slow mocap (or a short EKF_MOCAP_RST_T): wait for more poses in this run.
+                Err(TrackRefusal::TooShort) => return self.check_mocap_failure(t, episode_start),
             }
             // A new run: the next reset needs another EKF_MOCAP_RST_T of refusals.
             let mon = &mut self.mocap_mon;
@@ -256,6 +262,13 @@ impl Estimator {
             mon.att_refused = false;
             mon.pos_refused = false;
         }
+        self.check_mocap_failure(t, episode_start);
+    }
+
+    /// Declare mocap failed when the refusals since `episode_start` have not cleared in
+    /// EKF_MOCAP_FAIL_T.
+    fn check_mocap_failure(&mut self, t: u64, episode_start: u64) {
+        let cfg = self.cfg;
         if !self.mocap_mon.failed && secs(t.saturating_sub(episode_start)) >= cfg.mocap_fail_s {
             self.mocap_mon.failed = true;
             self.counters.mocap_failures += 1;
@@ -280,7 +293,7 @@ impl Estimator {
 
     /// Re-initialise from the poses since `since_us` (the refused run; `m` at `t_last` is the
     /// latest): the attitude if it was refused, and the position and velocity of the axes the
-    /// fit finds wrong. False (nothing changed) when the track is too short or contradicts
+    /// fit finds wrong. Refused (nothing changed) when the track is too short or contradicts
     /// itself.
     fn reset_to_mocap_track(
         &mut self,
@@ -290,10 +303,8 @@ impl Estimator {
         now: u64,
         att_refused: bool,
         pos_refused: bool,
-    ) -> bool {
-        let Ok(fit) = self.fit_mocap_track(since_us, t_last) else {
-            return false;
-        };
+    ) -> Result<(), TrackRefusal> {
+        let fit = self.fit_mocap_track(since_us, t_last)?;
         if att_refused {
             self.align_mocap_attitude(m, t_last);
         }
@@ -327,7 +338,7 @@ impl Estimator {
         if axes[2] {
             self.rebase_baro();
         }
-        true
+        Ok(())
     }
 
     /// Least-squares fit `r(τ) = a + bτ + cτ²` of the innovations of the poses since

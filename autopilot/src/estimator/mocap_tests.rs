@@ -11,7 +11,6 @@ use super::{Estimator, EstimatorConfig};
 use crate::types::{Estimate, ImuSample, MocapSample, SensorInputs};
 
 const TICK_US: u64 = 4_000;
-const MOCAP_PERIOD_US: u64 = 10_000;
 const MOCAP_LATENCY_US: u64 = 10_000;
 const G: f64 = 9.80665;
 
@@ -25,6 +24,8 @@ struct Synth {
     p0: Vector3<f64>,
     /// Mocap poses delivered so far.
     poses: u64,
+    /// Mocap period [µs] (100 Hz by default).
+    mocap_period_us: u64,
 }
 
 impl Synth {
@@ -37,6 +38,7 @@ impl Synth {
             v_true: Vector3::new(0.5, -0.2, 0.0),
             p0: Vector3::new(1.0, 2.0, -3.0),
             poses: 0,
+            mocap_period_us: 10_000,
         }
     }
 
@@ -55,7 +57,7 @@ impl Synth {
         self.now_us += TICK_US;
         let mocap = if self.now_us >= self.next_mocap_us + MOCAP_LATENCY_US {
             let t = self.next_mocap_us;
-            self.next_mocap_us += MOCAP_PERIOD_US;
+            self.next_mocap_us += self.mocap_period_us;
             let noise = Vector3::new(self.gauss(1e-3), self.gauss(1e-3), self.gauss(1e-3));
             self.poses += 1;
             Some(MocapSample {
@@ -165,6 +167,22 @@ fn a_velocity_wrong_by_ten_m_s_recovers_within_a_bounded_number_of_poses() {
         assert_eq!(c.mocap_failures, 0);
         assert!(!s.est.status().mocap_failed);
     }
+}
+
+#[test]
+fn a_slow_mocap_waits_for_enough_poses_and_still_recovers() {
+    // 30 Hz: EKF_MOCAP_RST_T (0.1 s) holds 3–4 poses, fewer than a fit takes; the run goes
+    // on until it has enough (the state history spans 256 ms), then re-initialises.
+    let mut s = Synth::new(11);
+    s.mocap_period_us = 33_333;
+    s.run(3.0);
+    s.est.pos.v_ned.x -= 10.0;
+    let n = poses_to_recover(&mut s, 5.0);
+    let c = s.est.counters();
+    println!("30 Hz mocap: recovered after {n:?} poses; {c:?}");
+    let n = n.expect("the estimate never recovered");
+    assert!(n <= 12, "{n} poses");
+    assert_eq!((c.mocap_resets, c.mocap_failures), (1, 0));
 }
 
 #[test]
