@@ -25,7 +25,7 @@ pub mod attitude;
 pub mod config;
 mod fusion;
 pub mod history;
-mod mocap;
+pub mod mocap;
 pub mod position;
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -81,11 +81,13 @@ pub struct EstimatorCounters {
     pub mocap_aligns: u64,
     /// Re-initialisations from the mocap track after refusals lasting EKF_MOCAP_RST_T.
     pub mocap_resets: u64,
-    /// Re-initialisations not made: the track was too short or contradicted itself.
+    /// Re-initialisations not made: the track contradicted itself (or GPS had taken over from
+    /// a failed mocap).
     pub mocap_reset_refused: u64,
     /// Times mocap was declared contradictory (refusals not cleared in EKF_MOCAP_FAIL_T).
     pub mocap_failures: u64,
-    /// Times a mocap failure cleared (fused without a break for EKF_MOCAP_FAIL_T).
+    /// Times a mocap failure cleared (poses passed the gate without a break for
+    /// EKF_MOCAP_FAIL_T and fitted one smooth track).
     pub mocap_recoveries: u64,
     /// GPS fixes fused.
     pub gps_fused: u64,
