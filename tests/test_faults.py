@@ -8,6 +8,12 @@ the numbers measured on these runs with margin; every run prints its numbers (py
 
 Speed factor 5 for the HOLD-only cards, 3 where the test streams offboard setpoints (so the
 Python ground station keeps its 20 Hz of vehicle time). Whole file ≈ 60 s of wall time.
+
+Every fault the simulator injects is scheduled at a sim time (harness.faults `at_s`, applied
+at that physics step), never "when the command happens to arrive": the flight state at the
+fault is then the same on every run, on an idle or a busy machine. Where a card needs motion,
+the vehicle flies it onboard from one constant setpoint (the guidance smoother shapes it in
+sim time), not from a trajectory the Python ground station streams on its own timing.
 """
 import math
 import time
@@ -20,6 +26,14 @@ from harness import faults, gcs
 from harness.vehicle import PX4_MODES, Truth, Vehicle
 
 M = mavutil.mavlink
+
+
+#: Sim time [s] between reading the truth stream and a fault scheduled from it: the command
+#: needs a few ms of wall time to arrive, 0.25 s of sim time is ≥ 50 ms of wall time at speed 5.
+LEAD_S = 0.25
+#: Sim time [s] from the OFFBOARD switch to the rotor failure of the translation card: past
+#: the smoother's ≈ 0.7 s acceleration to 1 m/s, about half of the 3 m move.
+TRANSLATION_FAIL_S = 2.0
 
 
 def _mode_value(name):
@@ -92,6 +106,20 @@ class Watch:
             if not self.pump():
                 time.sleep(0.0005)
 
+    def run_until(self, t_s, each=None, period_s=0.05, wall_timeout=60.0):
+        """Let vehicle time reach `t_s` [s] (e.g. a scheduled fault plus what follows)."""
+        self.run(max(0.0, t_s - self.v.sim_time_s()), each, period_s, wall_timeout)
+
+    def ahead(self, lead_s=None):
+        """A sim time `lead_s` (default LEAD_S) after the newest sample, for scheduling a
+        fault; everything waiting is read (and recorded) first, so the base is not stale."""
+        self.pump()
+        return faults.ahead(self.truth, LEAD_S if lead_s is None else lead_s)
+
+    def inject(self, fault, *args, **kw):
+        """A harness.faults helper, with the truth samples read meanwhile recorded here."""
+        return fault(self.truth, *args, on_sample=self._truth, **kw)
+
     def window(self, t0, t1=float("inf")):
         return [s for s in self.samples if t0 <= s[0] < t1]
 
@@ -156,10 +184,10 @@ def test_mocap_dropout_in_hover_falls_back_to_gps_and_recovers(flight):
     and returns to the hover point."""
     stack, v, truth, w = flight()
     p0, (h_base, z_base) = _hover_point(w)
-    t_off = faults.sensor_off(truth, faults.VIO)
-    w.run(2.0)
-    t_on = faults.sensor_on(truth, faults.VIO)
-    w.run(3.0)
+    # Both ends scheduled up front: exactly 2 s of sim time without mocap.
+    t_off = w.inject(faults.sensor_off, faults.VIO, at_s=w.ahead())
+    t_on = w.inject(faults.sensor_on, faults.VIO, at_s=t_off + 2.0)
+    w.run_until(t_on + 3.0)
     h_drop, z_drop = _dev(w.window(t_off, t_on + 0.5), p0)
     h_end, z_end = _dev(w.window(t_on + 2.0), p0)
     tilt = max(_tilt_deg(q) for _, _, q in w.window(t_off))
@@ -182,9 +210,9 @@ def test_position_loss_lands(flight):
     barometric height still valid); the landing is detected and the vehicle disarms."""
     stack, v, truth, w = flight()
     p0, _ = _hover_point(w)
-    t_off = faults.sensor_off(truth, faults.VIO)
-    faults.sensor_off(truth, faults.GPS)
-    w.run(8.0)
+    t_off = w.inject(faults.sensor_off, faults.VIO, at_s=w.ahead())
+    w.inject(faults.sensor_off, faults.GPS, at_s=t_off)
+    w.run_until(t_off + 8.0)
     land = w.first_text("position estimate lost", t_off)
     modes = w.modes_after(t_off)
     t_land = next((t for t, cm in modes if cm == _mode_value("LAND")), None)
@@ -216,9 +244,9 @@ def test_imu_dropout_descends_blind_and_disarms(flight):
     stack, v, truth, w = flight()
     p0, _ = _hover_point(w)
     rest_z = -0.45  # body origin at rest on the ground (sitl: cage radius, compression)
-    t_off = faults.sensor_off(truth, faults.GYRO)
-    faults.sensor_off(truth, faults.ACCEL)
-    w.run(4.0)
+    t_off = w.inject(faults.sensor_off, faults.GYRO, at_s=w.ahead())
+    w.inject(faults.sensor_off, faults.ACCEL, at_s=t_off)
+    w.run_until(t_off + 4.0)
     samples = w.window(t_off)
     top = min(p[2] for _, p, _ in samples)
     i_td = next(i for i, (_, p, _) in enumerate(samples) if p[2] > rest_z - 0.02)
@@ -306,8 +334,8 @@ def test_rotor_failure_in_hover_is_detected_and_held(flight):
     disarms."""
     stack, v, truth, w = flight()
     p0, _ = _hover_point(w)
-    t_fail = faults.motor_off(truth, 4)
-    w.run(5.0)
+    t_fail = w.inject(faults.motor_off, 4, at_s=w.ahead())
+    w.run_until(t_fail + 5.0)
     detect, tilt = _check_rotor_failure(w, v, t_fail, 4)
     h, z = _dev(w.window(t_fail, t_fail + 2.0), p0)
     outcome = _held_or_landed(w, v, truth, t_fail, p0)
@@ -331,34 +359,52 @@ def test_rotor_failure_during_a_translation_stops_and_holds(flight):
     """Offboard, flying 3 m north at 1 m/s; rotor 2 (on −y, one of the rotors that tilt for
     north force) off half way: detected, the commander switches to HOLD and the vehicle stops
     on five rotors where the fault was found; if the five-rotor allocation then reports too
-    little authority (measured: it can, see the printed outcome), it lands there instead."""
+    little authority (measured: it can, see the printed outcome), it lands there instead.
+
+    The move is one constant position target 3 m north, which the guidance smoother turns into
+    a 1 m/s translation (MPC_XY_CRUISE = 1 m/s) in sim time from the OFFBOARD switch;
+    the failure is scheduled TRANSLATION_FAIL_S of sim time after the switch. So the vehicle is
+    at the same point of the same move when the rotor stops on every run; what is left over is
+    the switch time's uncertainty, one 50 Hz telemetry period (≤ 20 mm along the track)."""
     stack, v, truth, w = flight(speed="3")
+    # The smoother's speed limit is PX4's cruise speed (default 5 m/s): 1 m/s for this move.
+    echo = gcs.set_param(v, "MPC_XY_CRUISE", 1.0, M.MAV_PARAM_TYPE_REAL32)
+    assert echo is not None and abs(echo.param_value - 1.0) < 1e-6
+    w.run(0.2)
     lp = v.local_position()
     start = (lp.x, lp.y, lp.z)
-    t_start = [None]
 
-    def stream(t):
-        if t_start[0] is None:
-            t_start[0] = t
-        s = min(3.0, max(0.0, t - t_start[0] - 0.5))
-        v.send_position_ned(start[0] + s, start[1], start[2])
+    def stream(_t):
+        # Constant: its timing changes nothing but the offboard freshness (COM_OF_LOSS_T).
+        v.send_position_ned(start[0] + 3.0, start[1], start[2])
 
     w.run(0.5, each=stream)
     assert v.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
-    w.run(2.0, each=stream)  # 1.5 m along
-    t_fail = faults.motor_off(truth, 2)
-    w.run(5.0, each=stream)
+    # The newest vehicle time before the ACK: the switch happened within one telemetry
+    # period after it (the ACK leaves in the tick that switched).
+    t_switch = v.sim_time_s()
+    w.pump()
+    t_fail = w.inject(faults.motor_off, 2, at_s=faults.on_grid(t_switch + TRANSLATION_FAIL_S))
+    w.run_until(t_fail + 5.0, each=stream)
     detect, _ = _check_rotor_failure(w, v, t_fail, 2)
-    at_fail = next(p for t, p, _ in w.samples if t >= t_fail)
+    t_at, at_fail = next((t, p) for t, p, _ in w.samples if t >= t_fail)
+    t_before, before = next((t, p) for t, p, _ in reversed(w.samples) if t <= t_fail - 0.1)
+    # Ground speed at the fault, from truth over the ≈ 0.1 s before it.
+    speed = math.hypot(at_fail[0] - before[0], at_fail[1] - before[1]) / (t_at - t_before)
+    along = at_fail[0] - start[0]
+
     # The stop: the reference of HOLD, captured when the fault was declared.
     stopped = w.window(t_fail + 1.5, t_fail + 2.0)
     stop = _mean_position(stopped)
     travelled = math.hypot(stop[0] - at_fail[0], stop[1] - at_fail[1])
     tilt = max(_tilt_deg(q) for _, _, q in w.window(t_fail, t_fail + 1.5))
     outcome = _held_or_landed(w, v, truth, t_fail, stop)
-    print(f"\nrotor 2 off at 1 m/s: detected after {detect * 1e3:.0f} ms, tilt max {tilt:.1f}° "
+    print(f"\nrotor 2 off {t_fail - t_switch:.3f} s after the switch, {along:.3f} m along at "
+          f"{speed:.2f} m/s: detected after {detect * 1e3:.0f} ms, tilt max {tilt:.1f}° "
           f"while stopping, stopped {travelled * 1e3:.0f} mm past the failure point "
           f"({stop[2] - at_fail[2]:+.3f} m vertical), then {outcome}")
+    # The fault hit the translation at cruise speed, half way or so (not still accelerating).
+    assert 0.9 < speed < 1.1 and 1.0 < along < 2.0, f"{speed:.2f} m/s, {along:.2f} m along"
     assert detect < 0.26
     assert tilt < 15.0
     # 1 m/s stopped by the HOLD reference from where the fault was declared: < 0.5 m on.
@@ -386,8 +432,9 @@ def test_servo_stuck_in_flight_is_detected_and_flown_around(flight):
 
     w.run(0.5, each=pose)
     assert v.set_mode("OFFBOARD") == M.MAV_RESULT_ACCEPTED
-    t_stuck = faults.servo_stuck(truth, 2)
-    w.run(5.0, each=pose)
+    # Stuck while level (the pitch starts 1 s after the stream, i.e. ≈ 0.5 s from here).
+    t_stuck = w.inject(faults.servo_stuck, 2, at_s=w.ahead())
+    w.run_until(t_stuck + 5.0, each=pose)
     found = w.first_text("Servo 2 stuck", t_stuck)
     assert found is not None, f"no stuck-servo STATUSTEXT: {w.texts}"
     t_text, severity, _ = found
@@ -422,13 +469,21 @@ def test_ground_station_injects_a_failure_through_the_autopilot(flight):
             == M.MAV_RESULT_UNSUPPORTED)
     w.run(0.5)
     p0, _ = _hover_point(w, seconds=0.4)
-    t_fail = v.sim_time_s()
+    # This path is PX4's (no scheduling): the fault lands when the relayed command reaches the
+    # simulator, between the send and the relayed ACK, and how much sim time that takes
+    # depends on the wall clock. So the detection is bounded from both ends of that window.
+    t_sent = v.sim_time_s()
     assert v.command_long(M.MAV_CMD_INJECT_FAILURE, unit_motor, off, 4) == M.MAV_RESULT_ACCEPTED
+    t_acked = v.sim_time_s()
     w.run(5.0)
-    detect, tilt = _check_rotor_failure(w, v, t_fail, 4)
-    print(f"\nrotor 4 off from the ground station: detected after {detect * 1e3:.0f} ms, "
-          f"tilt max {tilt:.1f}°")
-    # As the card injecting at the simulator, plus the command's trip through the autopilot.
-    assert detect < 0.3, f"detected after {detect * 1e3:.0f} ms"
+    detect, tilt = _check_rotor_failure(w, v, t_sent, 4)
+    detect_after_ack = detect - (t_acked - t_sent)
+    print(f"\nrotor 4 off from the ground station: detected {detect * 1e3:.0f} ms after the "
+          f"send, {detect_after_ack * 1e3:.0f} ms after the relayed ACK (the command took "
+          f"{(t_acked - t_sent) * 1e3:.0f} ms of sim time), tilt max {tilt:.1f}°")
+    t_fail = t_sent
+    # The simulator applied it before its ACK, which the vehicle clock here reads up to one
+    # 50 Hz telemetry period early: as the card injecting at the simulator (0.26 s) + 0.02 s.
+    assert detect_after_ack < 0.28, f"detected {detect_after_ack * 1e3:.0f} ms after the ACK"
     assert tilt < 15.0
     _held_or_landed(w, v, truth, t_fail, p0)

@@ -22,6 +22,18 @@
 //! Other units and types are answered MAV_RESULT_UNSUPPORTED; an instance that does not exist
 //! MAV_RESULT_DENIED. PX4's SITL applies the same command in `SimulatorMavlink` (sensor units)
 //! and the failure injector of `pwm_out_sim` (motors).
+//!
+//! **Scheduled application (Air-Ball extension, ground-truth socket only).** PX4 leaves
+//! param4-7 of MAV_CMD_INJECT_FAILURE unused. On the test-only truth socket
+//! (`--allow-failure-injection`) param4 is the sim time [s] at which to apply the change:
+//! 0 or NaN = now (PX4 behaviour), a finite positive time = before the first physics step that
+//! starts at or after it ([`FaultSchedule`]), so a test can put a fault at the same point of a
+//! flight on every run whatever the wall clock does. The COMMAND_ACK still comes at once:
+//! ACCEPTED then means *scheduled*. A time already past is answered
+//! MAV_RESULT_TEMPORARILY_REJECTED (applying it late would silently move the fault), as is a
+//! full schedule ([`SCHEDULE_CAPACITY`]); a negative or infinite time MAV_RESULT_DENIED. The
+//! parameter is an f32: times on a binary grid (e.g. multiples of 1/64 s) are exact. The HIL
+//! link keeps PX4's semantics (param4 ignored).
 
 use mavlink_ext::airball::{FailureType, FailureUnit, MavResult};
 
@@ -129,9 +141,11 @@ impl FaultChange {
 pub enum FaultRefusal {
     /// A unit or failure type the simulator does not model (MAV_RESULT_UNSUPPORTED).
     Unsupported,
-    /// An instance that does not exist, or a non-integer / non-finite parameter
-    /// (MAV_RESULT_DENIED).
+    /// An instance that does not exist, or a non-integer / non-finite parameter, or a
+    /// negative / infinite application time (MAV_RESULT_DENIED).
     Denied,
+    /// A scheduled time already past, or the schedule full (MAV_RESULT_TEMPORARILY_REJECTED).
+    Late,
 }
 
 impl FaultRefusal {
@@ -140,7 +154,110 @@ impl FaultRefusal {
         match self {
             Self::Unsupported => MavResult::MAV_RESULT_UNSUPPORTED,
             Self::Denied => MavResult::MAV_RESULT_DENIED,
+            Self::Late => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
         }
+    }
+}
+
+/// Scheduled fault changes a simulator holds at once (a test schedules a handful).
+pub const SCHEDULE_CAPACITY: usize = 16;
+
+/// Decode the scheduled application time of the truth socket's MAV_CMD_INJECT_FAILURE
+/// (param4, sim time [s]; module docs): `None` = now (0 or NaN), `Some(t_us)` = the first
+/// physics step starting at or after `t_us` [µs, rounded up].
+pub fn decode_apply_time(param4: f32) -> Result<Option<u64>, FaultRefusal> {
+    if param4.is_nan() || param4 == 0.0 {
+        return Ok(None);
+    }
+    // Above ~1e7 s (115 days) the f32 cannot name a physics step anyway.
+    if !(param4 > 0.0 && param4 <= 1e7) {
+        return Err(FaultRefusal::Denied);
+    }
+    // f32 → f64 is exact; ceil so that "at or after" holds for a time between two µs.
+    Ok(Some((f64::from(param4) * 1e6).ceil() as u64))
+}
+
+/// Fault changes waiting for their sim time, applied by the physics step. Fixed capacity,
+/// allocation-free; changes due at the same step apply in the order they were scheduled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FaultSchedule {
+    pending: [Option<(u64, u64, FaultChange)>; SCHEDULE_CAPACITY],
+    /// Earliest pending time [µs] (`u64::MAX` when empty): one compare per physics step.
+    next_us: u64,
+    /// Order of scheduling, to keep same-time changes in sequence.
+    seq: u64,
+}
+
+impl Default for FaultSchedule {
+    fn default() -> Self {
+        Self {
+            pending: [None; SCHEDULE_CAPACITY],
+            next_us: u64::MAX,
+            seq: 0,
+        }
+    }
+}
+
+impl FaultSchedule {
+    /// Schedule `change` at sim time `at_us`; `now_us` is the simulator's time (the start of
+    /// its next physics step). A time before `now_us` or a full schedule is refused `Late`.
+    pub fn schedule(
+        &mut self,
+        now_us: u64,
+        at_us: u64,
+        change: FaultChange,
+    ) -> Result<(), FaultRefusal> {
+        if at_us < now_us {
+            return Err(FaultRefusal::Late);
+        }
+        let slot = self
+            .pending
+            .iter_mut()
+            .find(|p| p.is_none())
+            .ok_or(FaultRefusal::Late)?;
+        *slot = Some((at_us, self.seq, change));
+        self.seq += 1;
+        self.next_us = self.next_us.min(at_us);
+        Ok(())
+    }
+
+    /// Changes still waiting.
+    pub fn len(&self) -> usize {
+        self.pending.iter().filter(|p| p.is_some()).count()
+    }
+
+    /// Whether nothing is waiting.
+    pub fn is_empty(&self) -> bool {
+        self.next_us == u64::MAX
+    }
+
+    /// Apply to `faults` every change due at a physics step starting at `now_us`; returns
+    /// whether any was applied.
+    #[inline]
+    pub fn apply_due(&mut self, now_us: u64, faults: &mut Faults) -> bool {
+        if now_us < self.next_us {
+            return false;
+        }
+        loop {
+            // The earliest due change first (by time, then by scheduling order).
+            let due = self
+                .pending
+                .iter_mut()
+                .filter(|p| p.is_some_and(|(at, _, _)| at <= now_us))
+                .min_by_key(|p| p.map(|(at, seq, _)| (at, seq)));
+            let Some(slot) = due else { break };
+            if let Some((_, _, change)) = slot.take() {
+                change.apply_to(faults);
+            }
+        }
+        self.next_us = self
+            .pending
+            .iter()
+            .flatten()
+            .map(|&(at, _, _)| at)
+            .min()
+            .unwrap_or(u64::MAX);
+        true
     }
 }
 
@@ -280,6 +397,50 @@ mod tests {
         assert_eq!(decode_inject_failure(f32::NAN, 1.0, 1.0), Err(Denied));
         assert_eq!(decode_inject_failure(101.0, 1.0, -1.0), Err(Denied));
         assert_eq!(Denied.result(), MavResult::MAV_RESULT_DENIED);
+    }
+
+    #[test]
+    fn decodes_the_application_time() {
+        assert_eq!(decode_apply_time(0.0), Ok(None));
+        assert_eq!(decode_apply_time(f32::NAN), Ok(None));
+        assert_eq!(decode_apply_time(12.5), Ok(Some(12_500_000)));
+        // 0.1 is not exact in f32 (0.100000001490116...): rounded up to the next µs.
+        assert_eq!(decode_apply_time(0.1), Ok(Some(100_001)));
+        assert_eq!(decode_apply_time(-1.0), Err(FaultRefusal::Denied));
+        assert_eq!(decode_apply_time(f32::INFINITY), Err(FaultRefusal::Denied));
+        assert_eq!(
+            FaultRefusal::Late.result(),
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+        );
+    }
+
+    #[test]
+    fn the_schedule_applies_in_time_order_and_refuses_the_past_and_overflow() {
+        let mut s = FaultSchedule::default();
+        let mut f = Faults::none();
+        assert!(s.is_empty() && !s.apply_due(0, &mut f));
+        assert_eq!(
+            s.schedule(1_000, 999, FaultChange::Gps(true)),
+            Err(FaultRefusal::Late)
+        );
+        s.schedule(0, 2_000, FaultChange::Rotor(Some(0), false))
+            .unwrap();
+        s.schedule(0, 1_000, FaultChange::Rotor(Some(0), true))
+            .unwrap();
+        s.schedule(0, 2_000, FaultChange::Rotor(Some(0), true))
+            .unwrap();
+        assert_eq!(s.len(), 3);
+        assert!(!s.apply_due(999, &mut f) && !f.any());
+        assert!(s.apply_due(1_000, &mut f) && f.rotor_off[0]);
+        // Same time: applied in the order scheduled (off, then on again).
+        assert!(s.apply_due(2_500, &mut f) && f.rotor_off[0] && s.is_empty());
+        for k in 0..SCHEDULE_CAPACITY as u64 {
+            s.schedule(0, 10 + k, FaultChange::Mag(true)).unwrap();
+        }
+        assert_eq!(
+            s.schedule(0, 50, FaultChange::Mag(true)),
+            Err(FaultRefusal::Late)
+        );
     }
 
     #[test]

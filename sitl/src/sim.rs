@@ -146,7 +146,7 @@ mod plant;
 
 use crate::airframe::Airframe;
 use crate::environment::GeoProjection;
-use crate::faults::{FaultChange, Faults};
+use crate::faults::{FaultChange, FaultRefusal, FaultSchedule, Faults};
 use crate::geometry::ROTORS;
 use crate::rotor::ThrustCurve;
 use crate::sensors::Sensors;
@@ -209,6 +209,8 @@ pub struct Simulator {
     geo: GeoProjection,
     /// Injected faults ([`crate::faults`]); rotor failures are mirrored in the plant.
     faults: Faults,
+    /// Fault changes waiting for their sim time ([`crate::faults::FaultSchedule`]).
+    schedule: FaultSchedule,
     /// Sim time of the first step that left the body state non-finite (NaN or ±∞), latched.
     non_finite_at_us: Option<u64>,
 }
@@ -248,6 +250,7 @@ impl Simulator {
             plant,
             airframe,
             faults: Faults::none(),
+            schedule: FaultSchedule::default(),
             non_finite_at_us: None,
         })
     }
@@ -258,6 +261,7 @@ impl Simulator {
         self.time_us = 0;
         self.non_finite_at_us = None;
         self.faults = Faults::none();
+        self.schedule = FaultSchedule::default();
         self.cmd = ActuatorCommand::default();
         self.cmd_rpm = [0.0; ROTORS];
         self.plant.reset();
@@ -327,6 +331,44 @@ impl Simulator {
         }
     }
 
+    /// Apply `change` before the first physics step that starts at or after sim time `at_us`
+    /// (now, if that is the current time). Refused `Late` for a time already past or a full
+    /// schedule ([`crate::faults::FaultSchedule`]).
+    pub fn schedule_fault(&mut self, at_us: u64, change: FaultChange) -> Result<(), FaultRefusal> {
+        self.schedule.schedule(self.time_us, at_us, change)
+    }
+
+    /// Fault changes scheduled and not yet applied.
+    pub fn scheduled_faults(&self) -> usize {
+        self.schedule.len()
+    }
+
+    /// Handle MAV_CMD_INJECT_FAILURE with the truth socket's application time (param4, sim
+    /// time [s]; 0 or NaN = now; [`crate::faults`]): apply or schedule the change and return
+    /// the COMMAND_ACK result (ACCEPTED for a scheduled change means *scheduled*).
+    pub fn inject_failure_at(
+        &mut self,
+        param1: f32,
+        param2: f32,
+        param3: f32,
+        param4: f32,
+    ) -> mavlink_ext::airball::MavResult {
+        let decoded = crate::faults::decode_inject_failure(param1, param2, param3)
+            .and_then(|change| Ok((change, crate::faults::decode_apply_time(param4)?)));
+        let outcome = match decoded {
+            Ok((change, None)) => {
+                self.apply_fault(change);
+                Ok(())
+            }
+            Ok((change, Some(at_us))) => self.schedule_fault(at_us, change),
+            Err(refusal) => Err(refusal),
+        };
+        match outcome {
+            Ok(()) => mavlink_ext::airball::MavResult::MAV_RESULT_ACCEPTED,
+            Err(refusal) => refusal.result(),
+        }
+    }
+
     /// Latch an actuator command until the next call. Non-finite values become 0; throttles
     /// are clamped to [0, 1], shaft angles to the travel limit.
     pub fn set_command(&mut self, cmd: &ActuatorCommand) {
@@ -360,6 +402,11 @@ impl Simulator {
     /// accumulation and mocap measurement. Allocation-free.
     #[inline]
     pub fn step(&mut self) {
+        // Scheduled faults land exactly at their step (one compare when none is due).
+        let mut faults = self.faults;
+        if self.schedule.apply_due(self.time_us, &mut faults) {
+            self.set_faults(faults);
+        }
         if self.faults.any_servo_stuck() {
             // A stuck shaft is commanded to where it is: the servo model then holds it exactly
             // (zero error, zero rate), whatever the autopilot asks.

@@ -20,7 +20,10 @@
 //! rotor off a flying vehicle behind the autopilot's back (its own path, relayed on the HIL
 //! link, is gated by SYS_FAILURE_EN). Any other command is answered MAV_RESULT_UNSUPPORTED.
 //! Commands are read whenever a ground-truth sample goes out (50 Hz of sim time by default,
-//! also while no autopilot is connected), so they take effect within one truth period.
+//! also while no autopilot is connected), so they take effect within one truth period — or,
+//! with the Air-Ball extension param4 = sim time [s] (this socket only, [`crate::faults`]),
+//! exactly at the first physics step at or after that time, acknowledged (ACCEPTED =
+//! scheduled) at once.
 
 use std::io;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, UdpSocket};
@@ -238,7 +241,8 @@ impl TruthStream {
                 };
                 let result = if c.command == MavCmd::MAV_CMD_INJECT_FAILURE {
                     match injection_denial(self.allow_failure_injection, from.ip()) {
-                        None => sim.inject_failure(c.param1, c.param2, c.param3),
+                        // param4: the Air-Ball application time (crate::faults docs).
+                        None => sim.inject_failure_at(c.param1, c.param2, c.param3, c.param4),
                         Some(why) => {
                             self.denied_injections += 1;
                             self.last_denial = Some((from, why));
