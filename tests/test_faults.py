@@ -398,11 +398,13 @@ def test_rotor_failure_during_a_translation_stops_and_holds(flight):
     stop = _mean_position(stopped)
     travelled = math.hypot(stop[0] - at_fail[0], stop[1] - at_fail[1])
     tilt = max(_tilt_deg(q) for _, _, q in w.window(t_fail, t_fail + 1.5))
-    outcome = _held_or_landed(w, v, truth, t_fail, stop)
+    # Printed before the held-or-landed check, so that a failing run still says where it was.
     print(f"\nrotor 2 off {t_fail - t_switch:.3f} s after the switch, {along:.3f} m along at "
           f"{speed:.2f} m/s: detected after {detect * 1e3:.0f} ms, tilt max {tilt:.1f}° "
           f"while stopping, stopped {travelled * 1e3:.0f} mm past the failure point "
-          f"({stop[2] - at_fail[2]:+.3f} m vertical), then {outcome}")
+          f"({stop[2] - at_fail[2]:+.3f} m vertical)")
+    outcome = _held_or_landed(w, v, truth, t_fail, stop)
+    print(f"then {outcome}")
     # The fault hit the translation at cruise speed, half way or so (not still accelerating).
     assert 0.9 < speed < 1.1 and 1.0 < along < 2.0, f"{speed:.2f} m/s, {along:.2f} m along"
     assert detect < 0.26

@@ -34,17 +34,18 @@ fn hovering(seed: u64) -> Simulator {
 
 /// A truth stream that obeys injection, and the test's socket that has learnt its address.
 fn truth_link(sim: &Simulator) -> (TruthStream, UdpSocket, std::net::SocketAddr) {
-    let rx = UdpSocket::bind("127.0.0.1:0").unwrap();
-    rx.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let rx = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    rx.set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("timeout");
     let mut t = TruthStream::new(&TruthConfig {
         allow_failure_injection: true,
-        ..TruthConfig::loopback(rx.local_addr().unwrap())
+        ..TruthConfig::loopback(rx.local_addr().expect("addr"))
     })
-    .unwrap();
+    .expect("truth stream");
     t.send(&sim.truth());
     let mut buf = [0u8; 512];
-    let (_, sim_addr) = rx.recv_from(&mut buf).unwrap();
-    let _ = rx.recv_from(&mut buf).unwrap();
+    let (_, sim_addr) = rx.recv_from(&mut buf).expect("truth datagram");
+    let _ = rx.recv_from(&mut buf).expect("truth datagram");
     (t, rx, sim_addr)
 }
 
@@ -67,7 +68,7 @@ fn inject(
         target_component: 200,
         ..Default::default()
     }));
-    rx.send_to(&w.out, to).unwrap();
+    rx.send_to(&w.out, to).expect("send");
     // Loopback delivery is immediate; poll until the kernel has it (no physics step between).
     for _ in 0..1000 {
         if t.poll_commands(sim) > 0 {
