@@ -315,15 +315,22 @@ def _held_or_landed(w, v, truth, t_fail, hold_point):
     t_auth = authority[0]
     w.run(10.0) if v.armed() else None
     t_disarm = next((t for t, armed, _ in w.heartbeats if t > t_fail and not armed), None)
-    after = w.window(t_auth)
-    h, _ = _dev(after, hold_point)
-    tilt = max(_tilt_deg(q) for _, _, q in after)
     assert t_disarm is not None, "landing did not end disarmed"
     assert truth.odometry.z > -0.6, "not on the ground"
+    # The landing is judged until the disarm; afterwards the caged sphere rests on the ground
+    # with its motors off and may roll towards its offset centre of gravity (DESIGN §3 ground
+    # contact), which is not flight (printed, not judged).
+    flown = w.window(t_auth, t_disarm)
+    h, _ = _dev(flown, hold_point)
+    tilt = max(_tilt_deg(q) for _, _, q in flown)
+    rest = w.window(t_disarm)
+    h_rest, _ = _dev(rest, hold_point) if rest else (float("nan"), None)
+    tilt_rest = max((_tilt_deg(q) for _, _, q in rest), default=float("nan"))
     assert h < 0.5 and tilt < 35.0, f"landing drifted {h:.2f} m / tilted {tilt:.1f}°"
     return (f"authority short {t_auth - t_fail:.1f} s after the fault: landed {h * 1e3:.0f} mm "
             f"from the hold point, tilt max {tilt:.1f}° on the way, disarmed "
-            f"{t_disarm - t_fail:.1f} s after the fault")
+            f"{t_disarm - t_fail:.1f} s after the fault; at rest {h_rest * 1e3:.0f} mm / "
+            f"{tilt_rest:.1f}°")
 
 
 def test_rotor_failure_in_hover_is_detected_and_held(flight):
