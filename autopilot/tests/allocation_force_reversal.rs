@@ -10,12 +10,19 @@
 //!
 //! The velocity setpoints go to the Vehicle as SET_POSITION_TARGET_LOCAL_NED would
 //! (`set_position_target`, velocity fields only, 20 Hz as in the issue); the guidance step
-//! shaper is told to pass them as sent so that the allocation really sees the step (the limits
-//! a deployment sets, MPC_Z_VEL_MAX_*, are not what this test is about).
+//! shaper is told to pass them as sent so that the allocation really sees the step. Two
+//! envelopes are flown: the raised one (no `MPC_*_VEL_MAX` / `MPC_ACC_*`, so the vehicle
+//! really climbs at 9-10 m/s, thrust-limited, before the stop) and the default one (the
+//! climb flown at `MPC_Z_VEL_MAX_UP` 3 m/s). Measured at fc63a1f, seed 3: the baseline holds
+//! the raised-envelope stops (the commanded body force reverses by < 1 N, inside its
+//! dead-band), but in the default envelope its third stop commands +3.3 N for 0.1 s, turns
+//! rotors 1-4 a full turn the long way at servo rate with 0 N, and falls 8 m (tilt 44°);
+//! ALLOC_METHOD 1 holds every case within 0.3° of tilt and 4 mm.
 
 mod common;
 
 use autopilot::allocation::AllocMethod;
+use autopilot::guidance::envelope::Envelope;
 use autopilot::guidance::offboard::PositionTarget;
 use autopilot::vehicle::VehicleConfig;
 use common::Rig;
@@ -31,9 +38,31 @@ struct Cycles {
     settle_err_m: Vec<f64>,
     /// Largest distance from a stop's target during the last second of its hold [m].
     worst_late_err_m: f64,
+    /// Fastest true climb [m/s] (shows the step was flown, not limited away).
+    max_climb_mps: f64,
+    /// Most negative body-z force commanded [N, FRD: negative is up for a level vehicle] and
+    /// the most positive (the reversal: the stop asks for less than no thrust).
+    force_z_range_n: (f64, f64),
 }
 
-fn config(method: AllocMethod) -> VehicleConfig {
+/// Which envelope a case flies in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Limits {
+    /// `VehicleConfig::default()`'s envelope.
+    Default,
+    /// No velocity or acceleration limit.
+    Raised,
+}
+
+/// The cases flown: commanded climb speed [m/s] and envelope.
+const CASES: [(f64, Limits); 4] = [
+    (8.0, Limits::Raised),
+    (12.0, Limits::Raised),
+    (20.0, Limits::Raised),
+    (8.0, Limits::Default),
+];
+
+fn config(method: AllocMethod, limits: Limits) -> VehicleConfig {
     let mut cfg = VehicleConfig::default();
     cfg.allocator.method = method;
     // Raw setpoints, as sent: the shaper would otherwise smooth the step into the smoother's
@@ -43,11 +72,16 @@ fn config(method: AllocMethod) -> VehicleConfig {
     s.jump_mps = f64::INFINITY;
     s.jump_rad = f64::INFINITY;
     s.jump_radps = f64::INFINITY;
+    // The envelope (MPC_Z_VEL_MAX_UP 3 m/s, MPC_ACC_*) would fly 8-20 m/s as 3 m/s and the
+    // stop as a gentle deceleration: raised so that the allocation sees the issue's step.
+    if limits == Limits::Raised {
+        cfg.guidance.smoother.envelope = Envelope::unlimited();
+    }
     cfg
 }
 
-fn fly(method: AllocMethod, speed_mps: f64) -> Cycles {
-    let mut rig = Rig::with(Airframe::default(), 3, config(method));
+fn fly(method: AllocMethod, speed_mps: f64, limits: Limits) -> Cycles {
+    let mut rig = Rig::with(Airframe::default(), 3, config(method, limits));
     rig.arm_offboard();
     let ground = rig.vehicle.status().estimate.p_ned;
     rig.climb_to(ground + Vector3::new(0.0, 0.0, -3.0), 4.0);
@@ -73,7 +107,7 @@ fn fly(method: AllocMethod, speed_mps: f64) -> Cycles {
                 next += period_us;
             }
             rig.tick();
-            out.max_tilt_deg = out.max_tilt_deg.max(tilt_deg(&rig));
+            out.observe(&rig);
         }
         // Stop: 1 m above the reported position, held.
         let p = rig.vehicle.status().estimate.p_ned + Vector3::new(0.0, 0.0, -1.0);
@@ -95,7 +129,7 @@ fn fly(method: AllocMethod, speed_mps: f64) -> Cycles {
                 next += period_us;
             }
             rig.tick();
-            out.max_tilt_deg = out.max_tilt_deg.max(tilt_deg(&rig));
+            out.observe(&rig);
             err = (rig.truth().p_ned - p).norm();
             if rig.now_us() > t1 + ((hold_s - 1.0) * 1e6) as u64 {
                 out.worst_late_err_m = out.worst_late_err_m.max(err);
@@ -103,8 +137,20 @@ fn fly(method: AllocMethod, speed_mps: f64) -> Cycles {
         }
         out.settle_err_m.push(err);
     }
-    println!("{method:?} at {speed_mps} m/s: {out:?}");
+    println!("{method:?} at {speed_mps} m/s, {limits:?} envelope: {out:?}");
     out
+}
+
+impl Cycles {
+    fn observe(&mut self, rig: &Rig) {
+        self.max_tilt_deg = self.max_tilt_deg.max(tilt_deg(rig));
+        self.max_climb_mps = self.max_climb_mps.max(-rig.truth().v_ned.z);
+        let fz = rig.vehicle.status().wrench.force_frd.z;
+        self.force_z_range_n = (
+            self.force_z_range_n.0.min(fz),
+            self.force_z_range_n.1.max(fz),
+        );
+    }
 }
 
 fn tilt_deg(rig: &Rig) -> f64 {
@@ -119,24 +165,28 @@ fn holds(c: &Cycles) -> bool {
 }
 
 #[test]
-#[ignore = "fails on h/alloc for both methods: the stop is not flown (settle errors 8-96 m, \
-            tilt <= 5 deg), a guidance/estimator matter for h/envelope and h/estim; run with \
-            --ignored after their merge"]
 fn climb_and_stop_at_8_12_20_mps_keeps_attitude_and_settles() {
-    for speed in [8.0, 12.0, 20.0] {
-        let c = fly(AllocMethod::Differential, speed);
-        assert!(c.max_tilt_deg <= 30.0, "{speed} m/s: tilt {c:?}");
-        assert!(c.worst_late_err_m <= 0.3, "{speed} m/s: not settled {c:?}");
+    for (speed, limits) in CASES {
+        let c = fly(AllocMethod::Differential, speed, limits);
+        if limits == Limits::Raised {
+            // The step really was flown fast (not limited away before the allocation).
+            assert!(c.max_climb_mps >= 7.0, "{speed} m/s: climb {c:?}");
+        }
+        assert!(c.max_tilt_deg <= 30.0, "{speed} m/s {limits:?}: tilt {c:?}");
+        assert!(
+            c.worst_late_err_m <= 0.3,
+            "{speed} m/s {limits:?}: not settled {c:?}"
+        );
     }
 }
 
 #[test]
-#[ignore = "the comparison only means something once the test above passes"]
 fn the_pseudo_inverse_baseline_fails_the_same_sequence() {
-    // The test above can fail: with the baseline allocation the same cycles lose attitude.
-    let failed = [8.0, 12.0, 20.0]
+    // The test above can fail: with the baseline allocation one of the same cases loses
+    // attitude or position (the default-envelope stop, see the module docs).
+    let failed = CASES
         .iter()
-        .filter(|&&s| !holds(&fly(AllocMethod::Pinv, s)))
+        .filter(|&&(s, l)| !holds(&fly(AllocMethod::Pinv, s, l)))
         .count();
-    assert!(failed >= 1, "the baseline held every cycle");
+    assert!(failed >= 1, "the baseline held every case");
 }
