@@ -223,13 +223,17 @@ fn without_unwinding_the_travel_limit_loses_the_wrench() {
 
 #[test]
 fn the_differential_allocation_keeps_more_of_the_wrench_at_90_deg_s_about_the_arms() {
-    // Measured (this test prints both): about y and x the differential allocation keeps the
-    // force error at ≈ 3 % RMS, peaks ≈ 16 %, torque ≈ 0.37 N·m RMS, against the baseline's
-    // 8–10 %, 35–40 %, 0.85 N·m; about the horizontal diagonal it is not better (module docs).
+    // Measured (this test prints both), about y / x: the differential allocation keeps the
+    // force error at 4.3 / 4.6 % RMS, peaks 24 / 25 %, torque 0.55 / 0.58 N·m RMS, against the
+    // baseline's 8.2 / 9.5 %, 35 / 40 %, 0.87 / 0.85 N·m. (Before h/alloc2 it was ≈ 3 %, 16 %,
+    // 0.37 N·m: the paired shafts of a flip about an arm now unwind one after the other ahead
+    // of the limit, 15 unwinds each instead of fewer, later, simultaneous ones; that costs
+    // open-loop torque and buys closed-loop attitude, see the allocation module docs.) About
+    // the horizontal diagonal it is not better.
     let bounds = Bounds {
         rms_force: 0.05,
         max_force: 0.25,
-        rms_torque_nm: 0.5,
+        rms_torque_nm: 0.6,
     };
     for axis in [Vector3::y(), Vector3::x()] {
         let d = flip(differential(), axis, 90f64.to_radians(), 5.0, true);

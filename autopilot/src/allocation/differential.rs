@@ -53,6 +53,9 @@ pub const ITERATIONS: usize = 12;
 /// A target farther than this from the shaft is a swing (it waits `diff_swing_s`).
 const SWING_RAD: f64 = 120.0 * PI / 180.0;
 
+/// A shaft starts a long move (unwind or swing) only while fewer than this many others move.
+const MAX_MOVERS: u32 = 3;
+
 /// Per-rotor state of the differential allocation between ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DiffState {
@@ -232,12 +235,25 @@ impl Allocator {
             .sum::<f64>()
             / ROTORS as f64;
         let late = soft - PI / 3.0;
+        let farthest = (0..ROTORS)
+            .max_by(|&a, &b| ref_rad[a].abs().total_cmp(&ref_rad[b].abs()))
+            .unwrap_or(0);
+        let wound = ref_rad
+            .iter()
+            .filter(|d| d.abs() > cfg.unwind_start_rad)
+            .count();
         for (i, &d) in ref_rad.iter().enumerate() {
             let demand = norm2(u_star[2 * i], u_star[2 * i + 1]);
             let cheap = demand < 0.5 * mean_demand;
-            if (d.abs() > late || (d.abs() > cfg.unwind_start_rad && cheap))
+            // Ahead of the limit: when two or more shafts are past the unwind angle and none is
+            // moving, the one farthest round unwinds now, loaded or not (not at `late`), so
+            // that shafts winding up together (the opposite pair of a flip about an arm) are
+            // unwound one after the other instead of both at the limit at once, which loses a
+            // torque axis (the 13-37° attitude spikes at the end of the 90°/s flips).
+            let first = moving_before == 0 && i == farthest && wound >= 2;
+            if (d.abs() > late || (d.abs() > cfg.unwind_start_rad && (cheap || first)))
                 && unwinding == 0
-                && (moving_before | unwinding).count_ones() < 3
+                && (moving_before | unwinding).count_ones() < MAX_MOVERS
             {
                 unwinding |= 1 << i;
             }
@@ -274,7 +290,7 @@ impl Allocator {
                 self.diff.swing_s[i] += dt;
                 let busy = (unwinding | self.diff.swinging | moving) & !(1 << i);
                 if self.diff.swing_s[i] < cfg.diff_swing_s
-                    || (self.diff.swinging & (1 << i) == 0 && busy.count_ones() >= 3)
+                    || (self.diff.swinging & (1 << i) == 0 && busy.count_ones() >= MAX_MOVERS)
                 {
                     e = 0.0;
                 } else {
@@ -377,7 +393,13 @@ impl Allocator {
             out.thrust_n[i] = f;
             out.throttle[i] = self.model.thrust_to_throttle(f);
             out.demand_n[i] = norm2(u_star[2 * i], u_star[2 * i + 1]);
-            w_ach += b.column(i) * f;
+            // What the tick produces: the thrust along the shaft where the planned increment
+            // takes it (the servo lag is inverted below). Not along the shaft where it was:
+            // while shafts turn (every flip) that wrench misses the increments' share, the
+            // controller is told a torque it never lacked is unachieved, freezes its
+            // integrators and bleeds its disturbance estimates toward the phantom excess.
+            let (sn, cs) = (ref_rad[i] + d).sin_cos();
+            w_ach += (self.a.column(2 * i) * cs + self.a.column(2 * i + 1) * sn) * f;
             if f >= f_max * (1.0 - 1e-9) {
                 flags |= saturation::THRUST_MAX;
             }

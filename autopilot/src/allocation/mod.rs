@@ -64,8 +64,24 @@
 //! the 45°/s x/y flips the baseline flies 100/100; `tests/closed_loop.rs` seed 11 with
 //! ALLOC_W_TRQ 10 (the default now): flips_x 10.5 / 67.5 mm, 2.3 / 24.7° (baseline 9.67 /
 //! 90.9 mm, 0.21 / 1.35°), flips_y 12.1 / 108 mm (baseline 3.22 / 11.1 mm). Its tick costs
-//! 2.0–2.2 µs (criterion, baseline 1.1–1.6 µs), in process ≈ 33 % slower. So the baseline stays
-//! the default; see `tests/allocation_differential.rs` and `tests/allocation_flips.rs`.
+//! 2.0–2.2 µs (criterion, baseline 1.1–1.6 µs), in process ≈ 33 % slower.
+//!
+//! h/alloc2 (in process, `airball batch`'s default variations, campaign seed 1, no landing):
+//! two changes. The achieved wrench it reports to the controller's anti-windup now includes
+//! the shaft increments it plans (it was the thrust along last tick's shafts, so every
+//! turning shaft looked like an unachieved torque). And when two or more shafts are past the
+//! unwind angle with none moving, the farthest unwinds at once, loaded or not, instead of both
+//! at the limit together (the opposite pair of a flip about an arm; the 13–37° attitude spikes
+//! at the end of the 90°/s flips were two unwinds at once). Pass rates before → after: 90°/s
+//! x 3/20 → 2/40, y 10/20 → 0/40, diagonal 0/20 → 25/40, 180°/s z 20/20 → 40/40, oblique
+//! tumble 17/20 → 39/40; mean position RMS x 38 → 16 mm, y 28 → 17 mm, diagonal 678 → 22 mm,
+//! tumble 13 → 4 mm. The baseline at 20 runs: x 0/20, y 2/20, diagonal 1/20, z 20/20, tumble
+//! 9/20. The y flips now fail on 3.4–7° attitude peaks (tolerance 3°), and the 45°/s
+//! `flips_x.toml` / `flips_y.toml` fly 17/20 and 19/20 (every other maneuver file 20/20). Open
+//! loop at 90°/s about y / x it now gives 4.3 / 4.6 % RMS force, 0.55 / 0.58 N·m RMS torque
+//! (more unwinds, each earlier; baseline 8.2 / 9.5 %, 0.87 / 0.85 N·m). So
+//! the baseline stays the default; see `tests/allocation_differential.rs`,
+//! `tests/allocation_flips.rs` and `tests/allocation_force_reversal.rs`.
 //!
 //! Pure: no I/O, no clock reads, no heap allocation in [`Allocator::allocate`].
 
