@@ -519,3 +519,153 @@ fn blind_descent_ratio_trades_impact_speed_against_drift() {
         assert!(w[1].tilt_deg > w[0].tilt_deg, "longer descent, more tilt");
     }
 }
+
+/// The pytest translation card (tests/test_faults.py) in process, for the open five-rotor
+/// hold problem (issue 12/16): binary-default parameters, 2.5 m up, one constant target 3 m
+/// north at MPC_XY_CRUISE 1 m/s, rotor 2 off FAIL_S (default 1.5) s after the start, the
+/// actuator command applied DELAY (default 3) control ticks late, as the real binaries' link
+/// adds. Prints a timeline every EVERY s; knobs MINW, PH, AW, ATTK, POSK, STEP, ALZ override the
+/// alignment weight floor, partner hold, anti-windup τ, attitude/position gain scales, servo
+/// step and zero-weight misalignment. Measured on main 5dc4a1f (tilt max after the fault /
+/// land declared at): DELAY 0: 8.7°, 9.0°, 6.1° for FAIL_S 1.5/2.0/2.5; DELAY 2: 8.3°, 13.6°,
+/// 14.3° (lands at 0.88 s); DELAY 3: 66.7° (lands at 2.6 s), 8.4°, 8.0°; DELAY 4: 14.1°, 43°
+/// (lands 1.51 s), 59° (0.88 s); six rotors (no fault in the window) fail from DELAY 5.
+/// Ignored: it fails today; the bounds are the card's (tilt < 35°, held or landed safely).
+#[test]
+#[ignore = "open: the five-rotor hold after a translation has too little delay margin"]
+fn five_rotor_hold_after_a_translation_with_link_latency() {
+    use autopilot::guidance::offboard::PositionTarget;
+    let fail_after: f64 = std::env::var("FAIL_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1.5);
+    let seed: u64 = std::env::var("SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(31);
+    let (mut cfg, _) =
+        autopilot::runtime::params_map::vehicle_config(&autopilot::params::ParamStore::new());
+    let mut rig = Rig::with(sitl::airframe::Airframe::default(), seed, cfg);
+    rig.arm_offboard();
+    let ground = rig.vehicle.status().estimate.p_ned;
+    let hover = ground - Vector3::z() * 2.5;
+    rig.climb_to(hover, 3.0);
+    cfg.guidance.smoother.max_speed_mps = 1.0;
+    let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
+    if let Some(v) = env("MINW") {
+        cfg.allocator.min_weight = v;
+    }
+    if let Some(v) = env("PH") {
+        cfg.health.partner_hold_s = v;
+    }
+    if let Some(v) = env("AW") {
+        cfg.smc.aw_tau_s = v;
+    }
+    if let Some(v) = env("ATTK") {
+        cfg.smc.att_k *= v;
+        cfg.smc.att_lambda *= v;
+    }
+    if let Some(v) = env("POSK") {
+        cfg.smc.pos_k *= v;
+        cfg.smc.pos_lambda *= v;
+    }
+    if let Some(v) = env("STEP") {
+        cfg.allocator.max_step_rad = v;
+    }
+    if let Some(v) = env("ALZ") {
+        cfg.allocator.align_zero_rad = v;
+    }
+    rig.vehicle.set_config(cfg);
+    let target = hover + Vector3::new(3.0, 0.0, 0.0);
+    let t0 = rig.now_us();
+    let mut failed_at = None;
+    let mut last_print = -1.0;
+    let delay: usize = std::env::var("DELAY")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    let every: f64 = std::env::var("EVERY")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.05);
+    let mut queue = std::collections::VecDeque::new();
+    let mut tilt_max_deg: f64 = 0.0;
+    loop {
+        let t = (rig.now_us() - t0) as f64 * 1e-6;
+        if t > fail_after + 8.0 {
+            break;
+        }
+        if failed_at.is_none() && t >= fail_after {
+            rig.sim.set_rotor_failed(1, true);
+            failed_at = Some(t);
+            println!("fail at x={:.3}", rig.truth().p_ned.x - hover.x);
+        }
+        let now = rig.now_us();
+        rig.vehicle.set_position_target(
+            now,
+            PositionTarget {
+                p_ned: [Some(target.x), Some(target.y), Some(target.z)],
+                ..Default::default()
+            },
+        );
+        {
+            rig.sim.step_n(SUBSTEPS);
+            let frame = rig.sim.sample_sensors();
+            let inputs = to_inputs(&Home::default(), &frame);
+            let out = rig.vehicle.step(frame.time_us, &inputs);
+            queue.push_back(ActuatorCommand::from_controls(&out.to_controls()));
+            while queue.len() > delay {
+                let c = queue.pop_front().unwrap();
+                rig.sim.set_command(&c);
+            }
+        }
+        if let Some(tf) = failed_at {
+            let tt = t - tf;
+            if tt - last_print >= every {
+                last_print = tt;
+                let tr = rig.truth();
+                let st = rig.vehicle.status();
+                let tilt = (tr.q_ned_frd * Vector3::z())
+                    .angle(&Vector3::z())
+                    .to_degrees();
+                tilt_max_deg = tilt_max_deg.max(tilt);
+                let (sat, fs, ts, thr, sh) = st
+                    .allocation
+                    .map(|a| {
+                        (
+                            a.saturation,
+                            a.force_scale,
+                            a.torque_scale,
+                            a.thrust_n,
+                            a.shaft_ref_rad,
+                        )
+                    })
+                    .unwrap_or_default();
+                println!(
+                    "{tt:5.2} {:?} p=({:+.3},{:+.3},{:+.3}) tilt={tilt:5.1} ref=({:+.3},{:+.3}) sat={sat:#06x} fs={fs:.2} ts={ts:.2} thr={:?} sh={:?} F={:?} M={:?}",
+                    rig.vehicle.mode(),
+                    tr.p_ned.x - hover.x,
+                    tr.p_ned.y - hover.y,
+                    tr.p_ned.z - hover.z,
+                    st.reference.p_ned.x - hover.x,
+                    st.reference.v_ned.x,
+                    thr.map(|x| (x * 10.0).round() / 10.0),
+                    sh.map(|x| (x.to_degrees()).round()),
+                    st.wrench
+                        .force_frd
+                        .map(|x| (x * 10.0).round() / 10.0)
+                        .as_slice(),
+                    st.wrench
+                        .torque_frd
+                        .map(|x| (x * 100.0).round() / 100.0)
+                        .as_slice()
+                );
+            }
+        }
+    }
+    println!(
+        "tilt max {tilt_max_deg:.1}° after the fault, {:?} at the end",
+        rig.vehicle.mode()
+    );
+    assert!(tilt_max_deg < 35.0, "tilt {tilt_max_deg:.1}°");
+}
