@@ -42,25 +42,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn table_in_module_doc_matches_the_cross_products() {
-        let e2 = [
-            [0.0, 1.0, 0.0],
-            [1.0, 0.0, 0.0],
-            [0.0, -1.0, 0.0],
-            [-1.0, 0.0, 0.0],
-            [0.0, -1.0, 0.0],
-            [0.0, 1.0, 0.0],
-        ];
-        for (i, e) in e2.iter().enumerate() {
-            assert!(
-                (quarter_dir_frd(i) - Vector3::from(*e)).norm() < 1e-15,
-                "rotor {}",
-                i + 1
-            );
-            // Thrust is perpendicular to the arm at every angle.
+    fn thrust_is_a_unit_vector_perpendicular_to_the_arm_at_every_angle() {
+        // The table itself is checked where it is written (vehicle_contract::rotors).
+        for i in 0..ROTORS {
             for k in 0..8 {
                 let n = thrust_dir_frd(i, f64::from(k) * 0.9);
-                assert!(n.dot(&arm_axis_frd(i)).abs() < 1e-15);
+                assert!(n.dot(&arm_axis_frd(i)).abs() < 1e-15, "rotor {}", i + 1);
                 assert!((n.norm() - 1.0).abs() < 1e-15);
             }
         }
