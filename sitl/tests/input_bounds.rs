@@ -6,13 +6,11 @@
 
 mod lockstep_support;
 
-use std::io::Read;
 use std::net::UdpSocket;
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use lockstep_support::{Client, bin, run_to_exit};
+use lockstep_support::{Client, run_to_exit};
 use mavlink_ext::airball::MavMessage;
 use sitl::airframe::Airframe;
 
@@ -194,31 +192,17 @@ fn non_finite_state_stops_the_simulator_with_exit_3() {
         a.body.inertia_diag_kg_m2 = [1e-9; 3];
         a.rotors.motor_mass_kg = 0.0;
     });
-    let instance = lockstep_support::free_instance();
-    let mut child = Command::new(bin())
-        .args([
-            "--instance",
-            &instance.to_string(),
-            "--speed-factor",
-            "max",
-            "--truth-addr",
-            "off",
-        ])
-        .arg("--airframe")
-        .arg(&path)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stdout = child.stdout.take().unwrap();
-    // Wait for the startup line before connecting.
-    let mut first = Vec::new();
-    let mut byte = [0u8; 1];
-    while stdout.read(&mut byte).unwrap() == 1 && byte[0] != b'\n' {
-        first.push(byte[0]);
-    }
-    assert!(String::from_utf8_lossy(&first).contains("listening"));
-    let mut c = Client::connect(lockstep_support::sim_port(instance));
+    let path_arg = path.to_str().unwrap().to_string();
+    // The pool's start retries on another instance when a port is taken meanwhile.
+    let mut p = lockstep_support::SitlProcess::spawn(&[
+        "--speed-factor",
+        "max",
+        "--truth-addr",
+        "off",
+        "--airframe",
+        &path_arg,
+    ]);
+    let mut c = Client::connect(p.port);
     let mut controls = [0.0f32; 16];
     controls[..6].fill(0.5);
     controls[6..12].fill(0.02);
@@ -235,16 +219,12 @@ fn non_finite_state_stops_the_simulator_with_exit_3() {
             _ => {}
         }
     }
-    let status = child.wait().unwrap();
-    let mut stderr = String::new();
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut stderr)
-        .unwrap();
-    let mut rest = String::new();
-    stdout.read_to_string(&mut rest).unwrap();
+    // A hang guard only: it exits as soon as the state is non-finite.
+    let status = p
+        .wait(Duration::from_secs(120))
+        .expect("the simulator exits");
+    let stderr = p.stderr_lines().join("\n");
+    let rest = p.remaining_stdout().join("\n");
     assert_eq!(status.code(), Some(3), "stderr: {stderr}\nstdout: {rest}");
     assert!(stderr.contains("physics state non-finite"), "{stderr}");
     assert!(rest.contains("physics diverged at sim time"), "{rest}");

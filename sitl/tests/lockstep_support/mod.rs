@@ -254,6 +254,7 @@ pub struct SitlProcess {
     pub port: u16,
     pub startup_line: String,
     lines: Receiver<String>,
+    errors: Receiver<String>,
 }
 
 pub fn bin() -> &'static str {
@@ -342,6 +343,7 @@ impl SitlProcess {
             port: sim_port(instance),
             startup_line,
             lines,
+            errors,
         })
     }
 
@@ -366,13 +368,15 @@ impl SitlProcess {
         None
     }
 
-    /// The rest of stdout (after exit).
+    /// Every stderr line (call after exit: it reads until the reader thread sees the end of
+    /// the pipe, so nothing depends on how soon that thread runs).
+    pub fn stderr_lines(&self) -> Vec<String> {
+        self.errors.iter().collect()
+    }
+
+    /// The rest of stdout (call after exit; read to the end of the pipe, as above).
     pub fn remaining_stdout(&self) -> Vec<String> {
-        let mut v = Vec::new();
-        while let Ok(l) = self.lines.recv_timeout(Duration::from_millis(500)) {
-            v.push(l);
-        }
-        v
+        self.lines.iter().collect()
     }
 }
 
@@ -383,17 +387,6 @@ impl Drop for SitlProcess {
             let _ = self.child.wait();
         }
     }
-}
-
-/// A free instance of [`BINARY_INSTANCES`] (checked now, tried from one that differs per
-/// process), for tests that start the binary themselves to read its stderr.
-pub fn free_instance() -> u16 {
-    let pool: Vec<u16> = BINARY_INSTANCES.collect();
-    let start = std::process::id() as usize % pool.len();
-    (0..pool.len())
-        .map(|k| pool[(start + k) % pool.len()])
-        .find(|&i| instance_free(i))
-        .expect("a free simulator instance")
 }
 
 /// Run the binary to completion with `args`; returns (exit code, stderr).
